@@ -4,10 +4,12 @@ Case 1 size: 10 sequences x 600 frames x 78-D (79 features), H = 100, PB = 2.
 Both compute the summed one-step prediction cost and the gradients of every
 weight and of the PB values (teacher forcing); epochs/s are measured in the
 same run (round-robin, best of R), so the ratio is meaningful even on a loaded
-machine. A third line, the matmul floor, times only the matrix products one
-epoch needs (float32 BLAS, nothing element-wise): it bounds the ratio any
-implementation of this model's BPTT can reach on the machine. Also: the
-streaming recogniser's per-frame update (60-frame window, 30 Hz Kinect view).
+machine. A last line, the matmul floor, times only the matrix products one
+teacher-forced epoch needs (float32 BLAS in the fastest layouts found, the
+recurrent steps in a compiled loop, nothing element-wise): it bounds the
+ratio any float32 BLAS implementation of this model's BPTT can reach here.
+Also: the streaming recogniser's per-frame update (60-frame window, 30 Hz
+Kinect view).
 
     python bench/rnnpb.py [--threads N] [--repeats R]
 """
@@ -65,19 +67,33 @@ def bench_training(T: int, B: int, D: int, H: int, P: int, repeats: int) -> dict
 
     fns["torch_nn_rnn_autograd_float32"] = baseline
 
-    # Floor: only the matrix products one epoch needs (7 large ones + 2 (T-1) recurrent
-    # (B, H) x (H, H) steps, float32 BLAS), no element-wise work: no BPTT of this model
-    # can be faster than this on this machine, so it bounds the reachable ratio.
+    # Floor: only the matrix products one teacher-forced epoch needs, each in the fastest layout found
+    # (6 large ones by torch, as ours: input projection, outputs, e W_out and the 3 weight gradients;
+    # plus 2 (T-1) recurrent (B, H) x (H, H) steps in a compiled loop), no element-wise work: no BPTT
+    # of this model that uses float32 BLAS can be faster than this on this machine.
     N = (T - 1) * B
+    A_nd, A_nh = torch.randn(N, D, generator=g), torch.randn(N, H, generator=g)
+    W_hd, W_dh = torch.randn(H, D, generator=g), torch.randn(D, H, generator=g)
+    o_nh, o_nd = torch.empty(N, H), torch.empty(N, D)
+    try:
+        import numba
+
+        @numba.njit
+        def steps(h, W, o, n):
+            for _ in range(n):
+                np.dot(h, W, o)
+    except ImportError:  # numpy's per-call overhead then makes the floor a little too high
+        def steps(h, W, o, n):
+            for _ in range(n):
+                np.dot(h, W, out=o)
     rng = np.random.default_rng(0)
-    A_nd, A_nh = rng.standard_normal((N, D), dtype=np.float32), rng.standard_normal((N, H), dtype=np.float32)
-    W_dh, W_hh = rng.standard_normal((D, H), dtype=np.float32), rng.standard_normal((H, H), dtype=np.float32)
-    h, o = rng.standard_normal((B, H), dtype=np.float32), np.empty((B, H), dtype=np.float32)
+    h, W_hh = rng.standard_normal((B, H), dtype=np.float32), rng.standard_normal((H, H), dtype=np.float32)
+    o = np.empty((B, H), dtype=np.float32)
 
     def floor():
-        A_nd @ W_dh, A_nh @ W_dh.T, A_nd @ W_dh, A_nh.T @ A_nd, A_nh.T @ A_nh, A_nd.T @ A_nh, A_nh @ W_dh.T
-        for _ in range(2 * (T - 1)):
-            np.dot(h, W_hh, out=o)
+        torch.mm(A_nd, W_hd.T, out=o_nh), torch.mm(A_nh, W_dh.T, out=o_nd), torch.mm(A_nd, W_dh, out=o_nh)
+        A_nd.T @ A_nh, A_nh.T @ A_nh, A_nh.T @ A_nd
+        steps(h, W_hh, o, 2 * (T - 1))
 
     fns["matmul_floor_float32"] = floor
     return {k: 1.0 / v for k, v in _time_interleaved(fns, repeats).items()}

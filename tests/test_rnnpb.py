@@ -79,3 +79,43 @@ def test_same_seed_same_weights_and_shape_errors():
         a.forward(torch.zeros(5, 2, 3), torch.zeros(2, 2))
     with pytest.raises(ShapeError):
         a.forward(torch.zeros(5, 2, 4), torch.zeros(3, 2))
+
+
+@pytest.mark.parametrize("alpha,use_mask,noisy", [(0.0, False, False), (0.5, True, False), (1.0, False, True)])
+def test_float32_kernels_agree_with_float64(alpha, use_mask, noisy):
+    """The float32 path (compiled loops, float32 tanh) computes the float64 path's cost and gradients
+    to float32 accuracy, with buffers reused across calls and the numpy loops as a second opinion."""
+    import emosim.model.rnnpb as rnnpb
+
+    g = torch.Generator().manual_seed(4)
+    T, B, D, H = 40, 3, 6, 9
+    net64 = RNNPB(D, hidden=H, pb_size=2, seed=2, dtype=torch.float64)
+    net64.params["b"] += 0.3 * torch.randn(H, generator=g, dtype=torch.float64)
+    net64.params["c"] += 0.3 * torch.randn(D, generator=g, dtype=torch.float64)
+    net32 = RNNPB.from_state_dict(net64.state_dict(), torch.float32)
+    x = torch.randn(T, B, D, generator=g, dtype=torch.float64)
+    rho = torch.randn(B, 2, generator=g, dtype=torch.float64)
+    mask = (torch.rand(T - 1, B, generator=g) > 0.3).double() if use_mask else None
+    target = x[1:] + 0.1 * torch.randn(T - 1, B, D, generator=g, dtype=torch.float64) if noisy else None
+    kw = dict(loss="sum", mask=mask)
+    ref = net64.loss_and_grads(x, rho, alpha, target=target, **kw)
+    x32, t32 = x.float(), None if target is None else target.float()
+    for use_numba in (True, False):
+        rnnpb.USE_NUMBA = use_numba
+        try:
+            net32.loss_and_grads(x32 * 0.5, rho.float(), alpha, **kw)
+            for arrays in net32._scratch.values():  # nothing may rely on what reused buffers held
+                for arr in arrays.values():
+                    arr.fill(np.nan)
+            got = net32.loss_and_grads(x32, rho.float(), alpha, target=t32, **kw)
+        finally:
+            rnnpb.USE_NUMBA = True
+        assert got[0] == pytest.approx(ref[0], rel=1e-5)
+        for name in PARAM_NAMES:
+            scale = float(ref[1][name].abs().max())
+            assert torch.allclose(got[1][name].double(), ref[1][name], rtol=0, atol=1e-4 * scale), name
+        assert torch.allclose(got[2].double(), ref[2], rtol=0, atol=1e-4 * float(ref[2].abs().max()))
+        assert torch.allclose(got[3].double(), ref[3], rtol=1e-5)
+    tr32, tr64 = net32.forward(x32, rho.float(), alpha), net64.forward(x, rho, alpha)
+    for f in ("U", "Hs", "Y"):
+        assert torch.allclose(getattr(tr32, f).double(), getattr(tr64, f), atol=1e-5), f

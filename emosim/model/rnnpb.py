@@ -17,6 +17,12 @@ matmul forwards and one backwards; every weight gradient is then a single
 large matmul over all time steps at once. The gradient is the exact gradient
 of C including the path through the fed-back predictions (tests check it
 against finite differences).
+
+Speed: the two sequential loops are compiled with numba (a BLAS call plus
+one fused element-wise pass per step; float32 uses a vectorised rational tanh
+accurate to ~3e-7), the large products run on torch's BLAS into reused
+buffers, and every other pass over the data is fused into those loops.
+bench/rnnpb.py measures it against torch's nn.RNN + autograd.
 """
 
 from __future__ import annotations
@@ -34,29 +40,222 @@ __all__ = ["RNNPB", "SinglePBGradient", "Trace", "PARAM_NAMES", "pb_from_rho"]
 PARAM_NAMES: tuple[str, ...] = ("W_in", "W_pb", "W_hh", "b", "W_out", "c")
 
 
-def _recur_forward(pre: np.ndarray, M_T: np.ndarray, Hs: np.ndarray) -> None:
-    """Hs[t + 1] = tanh(pre[t] + Hs[t] @ M_T) in place, Hs[0] given.
+# ------------------------------------------------------------------ kernels
+# The two sequential loops (forward h_t, backward dA_t) are all that cannot be
+# one big matmul. They run as numba-compiled loops that call BLAS for the
+# (B, H) x (H, H) product and fuse the element-wise work (bias, tanh, dtanh,
+# the running sum of dA) into one pass, so a step costs one small GEMM and
+# no Python. Without numba (or in float64, whose forward needs numpy's
+# correctly rounded tanh) the same loops run as numpy calls per step.
 
-    The per-step loop runs on numpy views of the torch tensors: for (B, H)
-    x (H, H) products numpy's per-call overhead is a few times lower than
-    torch's, and the loop is all that is sequential in BPTT.
+_TANH32_CLAMP = 7.90531110763549805  # beyond it tanh rounds to +-1 in float32
+
+
+def _build_kernels():
+    """The numba kernels, compiled lazily (on first use, cached on disk), or None without numba."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency; numpy loops still work
+        return None
+    # numpy error model: no zero-division checks, so loops vectorise; contract: fused multiply-adds.
+    jit = numba.njit(cache=True, error_model="numpy", fastmath={"contract"})
+
+    # The element-wise loops run over each step's contiguous (B, H) block as one flat vector, so
+    # they vectorise without a remainder per row.
+    @jit
+    def forward32(pre, scale, bias0, bias, M_T, Hs, Hcopy):
+        # Hs[t + 1] = tanh(Hs[t] @ M_T + s_t pre[t] + bias_t), s_0 = 1, bias_0 = bias0, Hs[0] = 0;
+        # each h_{t-1} is also written to Hcopy[t] (a strided view) if Hcopy has rows.
+        T1, B, H = pre.shape
+        n = B * H
+        hi = np.float32(_TANH32_CLAMP)
+        Hs[0] = 0.0
+        if Hcopy.shape[0] > 0:
+            Hcopy[0] = 0.0
+        for t in range(T1):
+            np.dot(Hs[t], M_T, Hs[t + 1])
+            s = scale if t > 0 else np.float32(1.0)
+            bb = (bias if t > 0 else bias0).reshape(n)
+            o, p = Hs[t + 1].reshape(n), pre[t].reshape(n)
+            for i in range(n):
+                # tanh(a): Eigen's float32 rational tanh (the one XLA and TensorFlow use), written out
+                # here (a jitted helper would keep the kernel out of numba's disk cache). Max error
+                # ~3e-7 absolute on [-10, 10] against float64 tanh (numpy's float32 tanh: 6e-8),
+                # below a 100-term float32 matmul's rounding, and unlike libm's tanhf it vectorises.
+                # NaN passes through the clamp (both comparisons are false).
+                a = o[i] + (s * p[i] + bb[i])
+                a = hi if a > hi else a
+                a = -hi if a < -hi else a
+                a2 = a * a
+                num = np.float32(-2.76076847742355e-16)
+                num = num * a2 + np.float32(2.00018790482477e-13)
+                num = num * a2 + np.float32(-8.60467152213735e-11)
+                num = num * a2 + np.float32(5.12229709037114e-08)
+                num = num * a2 + np.float32(1.48572235717979e-05)
+                num = num * a2 + np.float32(6.37261928875436e-04)
+                num = num * a2 + np.float32(4.89352455891786e-03)
+                den = np.float32(1.19825839466702e-06)
+                den = den * a2 + np.float32(1.18534705686654e-04)
+                den = den * a2 + np.float32(2.26843463243900e-03)
+                den = den * a2 + np.float32(4.89352518554385e-03)
+                o[i] = a * num / den
+            if t + 1 < Hcopy.shape[0]:
+                Hcopy[t + 1] = Hs[t + 1]
+
+    @jit
+    def backward(E, M, Hs, dsum, buf, one):
+        # In place E -> dA: dA[t] = (E[t] + dA[t + 1] @ M) * (1 - h_t^2), h_t = Hs[t + 1];
+        # dsum (B, H) float64 = sum_t dA[t]. `one` has E's dtype (a float literal would promote to float64).
+        T1, B, H = E.shape
+        n = B * H
+        buf[:] = 0.0
+        dsum[:] = 0.0
+        bf, ds = buf.reshape(n), dsum.reshape(n)
+        for t in range(T1 - 1, -1, -1):
+            if t < T1 - 1:
+                np.dot(E[t + 1], M, buf)
+            e, h = E[t].reshape(n), Hs[t + 1].reshape(n)
+            for i in range(n):
+                v = (bf[i] + e[i]) * (one - h[i] * h[i])
+                e[i] = v
+                ds[i] += v
+
+    @jit
+    def output_error(Y, c, target, mask, k, acc, csum):
+        # In place Y -> e = k r, r = mask (Y + c - target); acc += r^2 and csum += k r per (b, d), summed
+        # over t in float64. Y, target contiguous (T-1, B, D); acc, csum (B, D).
+        T1, B, D = Y.shape
+        n = B * D
+        cc = np.empty(n, Y.dtype)
+        mm = np.empty(n, Y.dtype)
+        for b in range(B):
+            cc[b * D:(b + 1) * D] = c
+        ac, cs = acc.reshape(n), csum.reshape(n)
+        ac[:] = 0.0
+        cs[:] = 0.0
+        for t in range(T1):
+            for b in range(B):
+                mm[b * D:(b + 1) * D] = mask[t, b]
+            y, g = Y[t].reshape(n), target[t].reshape(n)
+            for i in range(n):
+                r = (y[i] + cc[i] - g[i]) * mm[i]
+                y[i] = k * r
+                ac[i] += r * r
+                cs[i] += k * r
+
+    @jit
+    def closed_loop_inputs(x, Y, alpha, beta, U):
+        # U[0] = x[0], U[t] = beta x[t] + alpha Y[t - 1] (beta = 1 - alpha): the inputs the network saw.
+        T1, B, D = U.shape
+        U[0] = x[0]
+        for t in range(1, T1):
+            for b in range(B):
+                for d in range(D):
+                    U[t, b, d] = beta * x[t, b, d] + alpha * Y[t - 1, b, d]
+
+    return dict(forward32=forward32, backward=backward, output_error=output_error,
+                closed_loop_inputs=closed_loop_inputs)
+
+
+_KERNELS: dict | None | bool = False  # False: not built yet
+USE_NUMBA = True  # set False to force the numpy loops (tests compare both)
+
+
+def _kernels() -> dict | None:
+    global _KERNELS
+    if not USE_NUMBA:
+        return None
+    if _KERNELS is False:
+        _KERNELS = _build_kernels()
+    return _KERNELS
+
+
+def _recur_forward(pre: np.ndarray, scale: float, bias0: np.ndarray, bias: np.ndarray,
+                   M_T: np.ndarray, Hs: np.ndarray, Hcopy: np.ndarray | None = None) -> None:
+    """Hs[0] = 0, Hs[t + 1] = tanh(Hs[t] @ M_T + s_t pre[t] + bias_t) in place.
+
+    Args:
+        pre: (T-1, B, H) contiguous input projections; may be overwritten.
+        scale: s_t for t >= 1 (s_0 = 1): 1 - alpha in closed loop.
+        bias0, bias: (B, H) contiguous constant terms of step 0 and of steps >= 1.
+        M_T: (H, H) contiguous recurrent matrix, transposed.
+        Hs: (T, B, H) contiguous states.
+        Hcopy: optional (T-1, B, H) view that also gets Hs[:-1] (h_{t-1} beside u_t).
     """
+    k = _kernels() if pre.dtype == np.float32 else None
+    if k is not None:
+        k["forward32"](pre, np.float32(scale), bias0, bias, M_T, Hs,
+                       Hs[:0] if Hcopy is None else Hcopy)
+        return
+    if scale != 1.0:
+        pre[1:] *= scale
+    pre[1:] += bias
+    pre[0] += bias0
+    Hs[0] = 0.0
     for t in range(pre.shape[0]):
         out = Hs[t + 1]
         np.dot(Hs[t], M_T, out=out)
         out += pre[t]
         np.tanh(out, out=out)
+    if Hcopy is not None:
+        Hcopy[...] = Hs[:-1]
 
 
-def _recur_backward(E: np.ndarray, M: np.ndarray, dtanh: np.ndarray, dA: np.ndarray) -> None:
-    """dA[t] = (E[t] + dA[t + 1] @ M) * dtanh[t], backwards from the last step, in place."""
-    T = E.shape[0]
-    np.multiply(E[T - 1], dtanh[T - 1], out=dA[T - 1])
-    buf = np.empty_like(dA[0])
-    for t in range(T - 2, -1, -1):
-        np.dot(dA[t + 1], M, out=buf)
+def _recur_backward(E: np.ndarray, M: np.ndarray, Hs: np.ndarray, dsum: np.ndarray) -> None:
+    """In place E -> dA, dA[t] = (E[t] + dA[t + 1] @ M) * (1 - h_t^2), backwards from the last step.
+
+    Args:
+        E: (T-1, B, H) contiguous dC/dh_t without the recurrent path; overwritten with dA = dC/da_t.
+        M: (H, H) contiguous recurrent matrix.
+        Hs: (T, B, H) contiguous forward states (h_t = Hs[t + 1]).
+        dsum: (B, H) float64 output, sum over t of dA[t].
+    """
+    k = _kernels()
+    buf = np.empty_like(E[0])
+    if k is not None:
+        k["backward"](E, M, Hs, dsum, buf, E.dtype.type(1.0))
+        return
+    T1 = E.shape[0]
+    E[T1 - 1] *= 1.0 - Hs[T1] * Hs[T1]
+    for t in range(T1 - 2, -1, -1):
+        np.dot(E[t + 1], M, out=buf)
         buf += E[t]
-        np.multiply(buf, dtanh[t], out=dA[t])
+        np.multiply(buf, 1.0 - Hs[t + 1] * Hs[t + 1], out=E[t])
+    np.sum(E, axis=0, dtype=np.float64, out=dsum)
+
+
+def _output_error(Y: np.ndarray, c: np.ndarray, target: np.ndarray, mask: np.ndarray, k: float,
+                  acc: np.ndarray, csum: np.ndarray) -> None:
+    """In place Y -> e = k r, r = mask (Y + c - target); acc, csum (B, D) = sums over t of r^2 and e.
+
+    Args:
+        Y: (T-1, B, D) contiguous predictions without c.
+        c: (D,) output bias.
+        target: (T-1, B, D) contiguous targets.
+        mask: (T-1, B) step weights.
+        k: cost factor.
+    """
+    kern = _kernels()
+    if kern is not None:
+        kern["output_error"](Y, c, target, mask, Y.dtype.type(k), acc, csum)
+        return
+    Y += c
+    Y -= target
+    Y *= mask[:, :, None]
+    np.sum(Y * Y, axis=0, dtype=np.float64, out=acc)
+    Y *= k
+    np.sum(Y, axis=0, dtype=np.float64, out=csum)
+
+
+def _closed_loop_inputs(x: np.ndarray, Y: np.ndarray, alpha: float, U: np.ndarray) -> None:
+    """U[0] = x[0], U[t] = (1 - alpha) x[t] + alpha Y[t - 1] for U (T-1, B, D)."""
+    kern = _kernels()
+    if kern is not None:
+        kern["closed_loop_inputs"](x, Y, U.dtype.type(alpha), U.dtype.type(1.0 - alpha), U)
+        return
+    U[0] = x[0]
+    np.multiply(x[1:U.shape[0]], 1.0 - alpha, out=U[1:])
+    U[1:] += alpha * Y[:-1]
 
 
 def pb_from_rho(rho: torch.Tensor) -> torch.Tensor:
@@ -86,6 +285,9 @@ class Trace:
 class RNNPB:
     """Weights of one RNNPB and its forward / BPTT / closed-loop kernels.
 
+    loss_and_grads reuses scratch buffers kept on the instance, so one
+    instance must not run it from two threads at once.
+
     Args:
         input_dim: feature size D.
         hidden: H.
@@ -113,6 +315,7 @@ class RNNPB:
             "c": torch.zeros(D, dtype=torch.float64),
         }
         self.params = {k: v.to(dtype) for k, v in self.params.items()}
+        self._scratch: dict[tuple, dict[str, np.ndarray]] = {}
 
     # ----------------------------------------------------------------- state
     def state_dict(self) -> dict[str, torch.Tensor]:
@@ -149,6 +352,59 @@ class RNNPB:
             raise ShapeError("RNNPB rho", f"({x.shape[1]}, {self.pb_size})", tuple(rho.shape))
 
     # --------------------------------------------------------------- kernels
+    def _new_buffers(self, T: int, B: int) -> dict[str, np.ndarray]:
+        """Arrays of one pass: "Hs" (T, B, H); "PA" (T-1, B, H) the input projections, then dA;
+        "Y" (T-1, B, D) the predictions, then dC/dy; "UH" (T-1, B, D + H) [u_t | h_{t-1}] per row in
+        closed loop, where U must be built anyway: the W_in and W_hh gradients are then one matmul."""
+        dt = torch.empty(0, dtype=self.dtype).numpy().dtype
+        D, H = self.input_dim, self.hidden
+        return {"Hs": np.empty((T, B, H), dt), "PA": np.empty((T - 1, B, H), dt),
+                "Y": np.empty((T - 1, B, D), dt), "UH": np.empty((T - 1, B, D + H), dt)}
+
+    def _buffers(self, T: int, B: int) -> dict[str, np.ndarray]:
+        """Reused scratch of loss_and_grads for one (T, B): fresh multi-MB arrays cost page faults
+        on every epoch. A few shapes are kept (recognition alternates window sizes)."""
+        key = (T, B, self.dtype)
+        bufs = self._scratch.get(key)
+        if bufs is None:
+            bufs = self._new_buffers(T, B)
+            if len(self._scratch) >= 4:
+                self._scratch.pop(next(iter(self._scratch)))
+            self._scratch[key] = bufs
+        return bufs
+
+    def _forward(self, x: torch.Tensor, rho: torch.Tensor, alpha: float, bufs: dict[str, np.ndarray],
+                 add_c: bool, fill_U: bool) -> tuple[Trace, bool]:
+        """The forward pass of contiguous x into `bufs`. Trace.Y holds c only where the returned flag
+        is True (asked for, or needed for the closed-loop U); Trace.U is filled only if `fill_U`."""
+        p = self.params
+        T, B, D = x.shape
+        H = self.hidden
+        Hs, Pre, Y = (torch.from_numpy(bufs[k]) for k in ("Hs", "PA", "Y"))
+        pb = pb_from_rho(rho)
+        W_in, W_hh, W_out = p["W_in"], p["W_hh"], p["W_out"]
+        # a_t = s_t (W_in x_t) + bias_t + h_{t-1} M^T: everything but the last term for all t in one
+        # matmul; the scale and the constants are added inside the recurrence, not as extra passes.
+        const = pb @ p["W_pb"].T + p["b"]  # (B, H)
+        torch.mm(x[:-1].reshape(-1, D), W_in.T, out=Pre.view(-1, H))
+        if alpha:
+            bias = const + alpha * (W_in @ p["c"])
+            M_T = (W_hh + alpha * (W_in @ W_out)).T.contiguous()
+        else:
+            bias, M_T = const, W_hh.T.contiguous()
+        closed_U = bool(fill_U and alpha)
+        _recur_forward(bufs["PA"], 1.0 - alpha, const.contiguous().numpy(), bias.contiguous().numpy(),
+                       M_T.numpy(), bufs["Hs"], bufs["UH"][:, :, D:] if closed_U else None)
+        torch.mm(Hs[1:].view(-1, H), W_out.T, out=Y.view(-1, D))
+        add_c = add_c or closed_U
+        if add_c:
+            Y += p["c"]
+        U = x[:-1]
+        if closed_U:  # u_t = (1 - alpha) x_t + alpha y_{t-1}: the inputs the network actually saw
+            _closed_loop_inputs(x.numpy(), bufs["Y"], alpha, bufs["UH"][:, :, :D])
+            U = torch.from_numpy(bufs["UH"])[:, :, :D]
+        return Trace(U=U, Hs=Hs, Y=Y, pb=pb, alpha=float(alpha)), add_c
+
     @torch.no_grad()
     def forward(self, x: torch.Tensor, rho: torch.Tensor, alpha: float = 0.0) -> Trace:
         """Forward pass over whole sequences.
@@ -159,38 +415,21 @@ class RNNPB:
             alpha: closed-loop mix in [0, 1] (0 = teacher forcing).
         """
         self._check(x, rho)
-        p = self.params
-        T, B, _ = x.shape
-        pb = pb_from_rho(rho)
-        W_in, W_hh, W_out = p["W_in"], p["W_hh"], p["W_out"]
-        # P_t: everything in a_t that does not depend on h_{t-1}, for all t in one matmul.
-        const = pb @ p["W_pb"].T + p["b"]  # (B, H)
-        Pre = torch.matmul(x[:-1], W_in.T)
-        if alpha:
-            Pre[1:] *= (1.0 - alpha)
-            Pre[1:] += alpha * (W_in @ p["c"])
-            M_T = (W_hh + alpha * (W_in @ W_out)).T.contiguous()
-        else:
-            M_T = W_hh.T.contiguous()
-        Pre += const
-        Hs = x.new_zeros((T, B, self.hidden))
-        _recur_forward(Pre.numpy(), M_T.numpy(), Hs.numpy())
-        Y = torch.matmul(Hs[1:], W_out.T) + p["c"]
-        if alpha:
-            U = x[:-1].clone()
-            U[1:] = (1.0 - alpha) * x[1:-1] + alpha * Y[:-1]
-        else:
-            U = x[:-1]
-        return Trace(U=U, Hs=Hs, Y=Y, pb=pb, alpha=float(alpha))
+        x = x.detach().contiguous()
+        return self._forward(x, rho, alpha, self._new_buffers(x.shape[0], x.shape[1]), True, True)[0]
 
-    def _scale(self, x: torch.Tensor, mask: torch.Tensor | None, loss: str) -> tuple[torch.Tensor | None, float]:
+    def _scale(self, x: torch.Tensor, mask: torch.Tensor | None, loss: str) -> tuple[np.ndarray, float]:
+        """(mask as a (T-1, B) array of x's dtype, cost factor k)."""
+        T1, B = x.shape[0] - 1, x.shape[1]
         if mask is not None:
-            mask = mask.to(x.dtype)
-            mask = mask.reshape(-1, 1, 1) if mask.ndim == 1 else mask.reshape(mask.shape[0], -1, 1)
-            count = float(mask.expand(-1, x.shape[1], -1).sum()) * x.shape[2]
+            m = mask.detach().to(x.dtype)
+            m = (m.reshape(-1, 1) if m.ndim == 1 else m.reshape(m.shape[0], -1)).expand(T1, B)
+            count = float(m.sum()) * x.shape[2]
+            m = m.contiguous().numpy()
         else:
-            count = float((x.shape[0] - 1) * x.shape[1] * x.shape[2])
-        return mask, (1.0 if loss == "sum" else 1.0 / max(count, 1.0))
+            count = float(T1 * B * x.shape[2])
+            m = np.ones((T1, B), torch.empty(0, dtype=x.dtype).numpy().dtype)
+        return m, (1.0 if loss == "sum" else 1.0 / max(count, 1.0))
 
     @torch.no_grad()
     def loss_and_grads(self, x: torch.Tensor, rho: torch.Tensor, alpha: float = 0.0, loss: str = "mean",
@@ -211,40 +450,50 @@ class RNNPB:
         Returns:
             (cost, weight grads dict or None, dC/drho (B, P), per-sequence cost (B,)).
         """
-        tr = self.forward(x, rho, alpha)
+        self._check(x, rho)
+        T, B, D = x.shape
+        H = self.hidden
+        x = x.detach().contiguous()
+        bufs = self._buffers(T, B)
+        tr, c_added = self._forward(x, rho, alpha, bufs, False, weights)
         p = self.params
-        mask, k = self._scale(x, mask, loss)
-        err = tr.Y - (x[1:] if target is None else target)
-        if mask is not None:
-            err = err * mask
-        per_seq = 0.5 * k * (err * err).sum(dim=(0, 2))
-        e = k * err  # dC/dy_t without the feedback path
-        E = torch.matmul(e, p["W_out"])  # (T-1, B, H)
-        Hn = tr.Hs[1:]
-        dtanh = 1.0 - Hn * Hn
-        M = p["W_hh"] + alpha * (p["W_in"] @ p["W_out"]) if alpha else p["W_hh"]
-        M = M.contiguous()
-        dA = torch.empty_like(Hn)
-        _recur_backward(E.numpy(), M.numpy(), dtanh.numpy(), dA.numpy())
-        dpb = dA.sum(0) @ p["W_pb"]
-        drho = dpb * tr.pb * (1.0 - tr.pb)
+        mask_np, k = self._scale(x, mask, loss)
+        tgt = np.ascontiguousarray((x[1:] if target is None else target.detach().to(self.dtype)).numpy())
+        acc, csum = np.empty((B, D)), np.empty((B, D))
+        c = p["c"].contiguous().numpy()
+        # Y -> e = dC/dy_t without the feedback path, in place; per-(b, d) sums of r^2 and of e.
+        _output_error(bufs["Y"], np.zeros_like(c) if c_added else c, tgt, mask_np, k, acc, csum)
+        per_seq = torch.from_numpy(0.5 * k * acc.sum(1)).to(self.dtype)
+        e, dA = tr.Y, torch.from_numpy(bufs["PA"])
+        dA2, e2 = dA.view(-1, H), e.view(-1, D)
+        torch.mm(e2, p["W_out"], out=dA2)  # E_t = e_t W_out, made dA in place by the backward loop
+        M = (p["W_hh"] + alpha * (p["W_in"] @ p["W_out"]) if alpha else p["W_hh"]).contiguous()
+        dsum_np = np.empty((B, H))
+        _recur_backward(bufs["PA"], M.numpy(), bufs["Hs"], dsum_np)
+        dsum = torch.from_numpy(dsum_np).to(self.dtype)  # sum_t dA_t per sequence
+        drho = (dsum @ p["W_pb"]) * tr.pb * (1.0 - tr.pb)
         grads = None
         if weights:
-            B, H, D = x.shape[1], self.hidden, self.input_dim
-            dA2 = dA.reshape(-1, H)
             if alpha:
-                G = e.clone()
-                G[:-1] += alpha * torch.matmul(dA[1:], p["W_in"])
+                # G_t = e_t + alpha W_in^T dA_{t+1}: the prediction also feeds the next input.
+                e2[:-B].addmm_(dA2[B:], p["W_in"], alpha=alpha)
+                c_grad = e2.sum(0)
             else:
-                G = e
-            G2 = G.reshape(-1, D)
+                c_grad = torch.from_numpy(csum.sum(0)).to(self.dtype)
+            Hs2 = tr.Hs.view(-1, H)
+            if alpha:
+                R = dA2.T @ torch.from_numpy(bufs["UH"]).view(-1, D + H)  # rows of UH: [u_t | h_{t-1}]
+                g_in, g_hh = R[:, :D].contiguous(), R[:, D:].contiguous()
+            else:
+                g_in = (x[:-1].reshape(-1, D).T @ dA2).T.contiguous()
+                g_hh = dA2[B:].T @ Hs2[B:-B]  # dA_0 meets h_{-1} = 0
             grads = {
-                "W_in": dA2.T @ tr.U.reshape(-1, D),
-                "W_pb": dA.sum(0).T @ tr.pb,
-                "W_hh": dA2.T @ tr.Hs[:-1].reshape(-1, H),
-                "b": dA2.sum(0),
-                "W_out": G2.T @ Hn.reshape(-1, H),
-                "c": G2.sum(0),
+                "W_in": g_in,
+                "W_pb": dsum.T @ tr.pb,
+                "W_hh": g_hh,
+                "b": dsum.sum(0),
+                "W_out": (Hs2[B:].T @ e2).T.contiguous(),
+                "c": c_grad,
             }
         return float(per_seq.sum()), grads, drho, per_seq
 
@@ -309,20 +558,16 @@ class SinglePBGradient:
         T = x.shape[0]
         a = self.alpha
         pb = 1.0 / (1.0 + np.exp(-rho))
-        pre = x[:-1] @ self.W_in_T
-        if a:
-            pre[1:] *= 1.0 - a
-            pre[1:] += a * self.Win_c
-        pre += self.W_pb @ pb + self.b
-        Hs = np.zeros((T, self.H))  # Hs[0] = h_{-1} = 0
-        _recur_forward(pre, self.M_T, Hs)
-        Hn = Hs[1:]
+        pre = (x[:-1] @ self.W_in_T)[:, None, :]  # (T-1, B=1, H)
+        const = (self.W_pb @ pb + self.b)[None, :]
+        Hs = np.zeros((T, 1, self.H))  # Hs[0] = h_{-1} = 0
+        _recur_forward(pre, 1.0 - a, const, const + a * self.Win_c if a else const, self.M_T, Hs)
+        Hn = Hs[1:, 0]
         Y = Hn @ self.W_out.T + self.c
         err = Y - x[1:]
         k = 1.0 if self.loss == "sum" else 1.0 / err.size
         cost = 0.5 * k * float((err * err).sum())
-        E = (k * err) @ self.W_out
-        dA = np.empty_like(Hn)
-        _recur_backward(E, self.M, 1.0 - Hn * Hn, dA)
-        dsum = dA.sum(0)
-        return cost, (dsum @ self.W_pb) * pb * (1.0 - pb)
+        E = ((k * err) @ self.W_out)[:, None, :]
+        dsum = np.empty((1, self.H))
+        _recur_backward(E, self.M, Hs, dsum)
+        return cost, (dsum[0] @ self.W_pb) * pb * (1.0 - pb)
