@@ -44,3 +44,36 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
 def test_distance_heatmap_is_written_atomically(tmp_path):
     plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), tmp_path / "t.png")
     assert [p.name for p in tmp_path.iterdir()] == ["t.png"]
+
+
+def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_path, monkeypatch):
+    from emosim.constants import EMOTIONS
+    from emosim.data.synth import synth_clip
+    from emosim.model.case_studies import walk_contents_study
+    from emosim.model.checkpoint import load_checkpoint
+
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    # Two "contents" (synthetic takes standing in for Bandai's walk / walk-back), one clip per emotion each.
+    clips = {(content, e): synth_clip(e, "walk", take=k, duration_s=1.0, fps=30.0)
+             for k, content in enumerate(("walk", "walk-back")) for e in EMOTIONS}
+    tiny = fast().with_(hidden=8, epochs=3, max_iterations=5)
+    report = walk_contents_study(clips, tmp_path, preset=tiny, generation_content="walk-back", midpoint_seconds=1.0)
+    assert [f["held_out"] for f in report["folds"]] == ["walk", "walk-back"]
+    assert report["n_recognised"] == 10 and all(f["truth"] == list(EMOTIONS) for f in report["folds"])
+    assert 0.0 <= report["accuracy"] <= 1.0
+    gen = report["generation"]
+    assert gen["content"] == "walk-back" and len(gen["midpoints"]) == 10 and len(gen["closed_loop_10s"]) == 5
+    model, _ = load_checkpoint(tmp_path / "walk.pt")
+    # the generation net saw only the chosen content: one sequence per emotion, take 1
+    assert model.emotions == list(EMOTIONS) and model.takes == [1] * 5
+    assert json.loads((tmp_path / "study.json").read_text())["accuracy"] == report["accuracy"]
+
+
+def test_case_bandai_names_the_folder_without_files(tmp_path):
+    import pytest
+
+    from emosim.errors import DataError
+    from emosim.model.case_studies import case_bandai
+
+    with pytest.raises(DataError, match=str(tmp_path)):
+        case_bandai(tmp_path, tmp_path / "out")

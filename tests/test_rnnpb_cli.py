@@ -40,6 +40,17 @@ def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
     table = rec["distance_table"]
     assert table["rows_train"] == ["joy", "sadness", "fear"] and np.array(table["values"]).shape == (3, 3)
 
+    # --pb-init reaches the checkpoint's resolved config and moves the initial layout
+    other = tmp_path / "walk_dyn.pt"
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(other),
+                 "--epochs", "0", "--pb-init", "dynamics"]) == 0
+    dyn = json.loads(capsys.readouterr().out)["trained_pb"]
+    assert json.loads((tmp_path / "walk_dyn.config.json").read_text())["train"]["pb_init"] == "dynamics"
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(other),
+                 "--epochs", "0", "--pb-init", "features"]) == 0
+    feat = json.loads(capsys.readouterr().out)["trained_pb"]
+    assert not np.allclose(np.array(list(dyn.values())), np.array(list(feat.values())))
+
     gen = tmp_path / "gen"
     assert main(["generate", "--model", str(model), "--pb", "midpoints", "--seconds", "1.0", "--out", str(gen)]) == 0
     written = json.loads(capsys.readouterr().out)["written"]

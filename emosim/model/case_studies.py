@@ -32,7 +32,7 @@ from emosim.model.recognize import distance_table, recognize
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["case1", "case2", "case_bandai", "BANDAI_WALKS", "closed_loop_report", "midpoint_report", "table_markdown", "table_csv",
+__all__ = ["case1", "case2", "case_bandai", "walk_contents_study", "BANDAI_WALKS", "closed_loop_report", "midpoint_report", "table_markdown", "table_csv",
            "plot_distance_table", "plot_pb_space", "MIDPOINT_FEATURES"]
 
 MIDPOINT_FEATURES: tuple[str, ...] = ("speed_mps", "head_pitch_deg", "arm_swing_m")
@@ -284,15 +284,11 @@ def case_bandai(data_dir: str | os.PathLike, out_dir: str | os.PathLike, preset:
                 contents: Sequence[str] = BANDAI_WALKS, progress: bool = False) -> dict:
     """The Case 1 / Case 2 pipeline on the real Bandai walks (one take per content and style).
 
-    Bandai has one take per (content, style), so "unseen takes" are the walks
-    of a held-out content: leave-one-content-out over `contents` (train on
-    the other walks of all five emotions, not-confident standing in for
-    fear; recognise the held-out walk of each emotion). Also a 10 s
-    closed-loop walk per trained PB from the model trained on every walk.
+    Loads `dataset-1_{content}_{style}_*.bvh` for every content in `contents`
+    (not-confident standing in for fear) and runs `walk_contents_study`.
     """
     from emosim.data.bandai import load_bandai
 
-    preset = preset or get_preset("fast")
     folder = Path(data_dir)
     clips = {}
     for content in contents:
@@ -304,6 +300,35 @@ def case_bandai(data_dir: str | os.PathLike, out_dir: str | os.PathLike, preset:
         from emosim.errors import DataError
 
         raise DataError(f"{folder}: no Bandai walk files dataset-1_{{{','.join(contents)}}}_*.bvh")
+    return walk_contents_study(clips, out_dir, preset, generation_content=contents[0], progress=progress,
+                               report_name="bandai.json", checkpoint_name="bandai_walk.pt")
+
+
+def walk_contents_study(clips: dict[tuple[str, str], Clip], out_dir: str | os.PathLike, preset: Preset | None = None,
+                        generation_content: str = "walk", progress: bool = False, report_name: str = "study.json",
+                        checkpoint_name: str = "walk.pt", midpoint_seconds: float = 5.0) -> dict:
+    """Recognition and generation on walks with one take per (content, emotion), e.g. Bandai.
+
+    Recognition ("unseen takes" are the walks of a held-out content):
+    leave-one-content-out, i.e. train on the other contents' walks of every
+    emotion and recognise the held-out content's walk of each emotion.
+
+    Generation (Case 1 on these data): a network trained on the
+    `generation_content` walks only, one clip per emotion as in Case 1; a
+    10 s closed-loop walk per trained PB against its training clip, and the
+    ten midpoints. (A network trained on all contents shares one PB per
+    emotion across walking forwards, sideways and back, so its closed-loop
+    walks mix the directions: on Bandai their speeds were off by up to
+    2.7x, e.g. sadness 1.65 m/s generated vs 0.60 m/s trained.)
+
+    Args:
+        clips: {(content, emotion): Clip}.
+        out_dir: where the generation checkpoint and the JSON report go.
+        preset: default the `fast` preset.
+        generation_content: the content whose walks train the generation net.
+    """
+    preset = preset or get_preset("fast")
+    contents = list(dict.fromkeys(k for k, _ in clips))
     folds = []
     for held in contents:
         tr = [c for (k, _), c in clips.items() if k != held]
@@ -316,22 +341,25 @@ def case_bandai(data_dir: str | os.PathLike, out_dir: str | os.PathLike, preset:
         folds.append({"held_out": held, "accuracy": rec.accuracy(truth), "labels": rec.labels, "truth": truth,
                       "iterations_mean": float(rec.iterations.mean()), "train_seconds": res.seconds,
                       "min_centroid_distance": res.model.min_centroid_distance()})
-    all_clips = list(clips.values())
-    res = train(all_clips, preset, progress=progress)
-    save_checkpoint(Path(out_dir) / "bandai_walk.pt", res.model, res.state)
     n_correct = sum(sum(a == b for a, b in zip(f["labels"], f["truth"])) for f in folds)
     n_total = sum(len(f["truth"]) for f in folds)
-    report = {"preset": preset.name, "contents": list(contents), "folds": folds,
-              "accuracy": n_correct / max(n_total, 1), "n_recognised": n_total,
-              "all_walks": _summary(res.model, res),
-              "closed_loop_10s": closed_loop_report(res.model, [c for (k, _), c in clips.items() if k == "walk"]
-                                                    or all_clips, seconds=10.0)}
-    atomic_write_json(Path(out_dir) / "bandai.json", report)
+    report = {"preset": preset.name, "contents": contents, "folds": folds,
+              "accuracy": n_correct / max(n_total, 1), "n_recognised": n_total}
+    gen_clips = [c for (k, _), c in clips.items() if k == generation_content]
+    if len(gen_clips) >= 2:
+        res = train(gen_clips, preset, progress=progress)
+        save_checkpoint(Path(out_dir) / checkpoint_name, res.model, res.state)
+        mids = midpoint_report(res.model, midpoint_seconds)
+        report["generation"] = {"content": generation_content, **_summary(res.model, res),
+                                "closed_loop_10s": closed_loop_report(res.model, gen_clips, seconds=10.0),
+                                "midpoints": mids,
+                                "midpoints_between_ge2": int(sum(m["n_between"] >= 2 for m in mids.values()))}
+    atomic_write_json(Path(out_dir) / report_name, report)
     return report
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    """python -m emosim.model.case_studies {case1,case2,bandai} --out DIR [--preset fast|paper] [--data DIR]."""
+    """python -m emosim.model.case_studies {case1,case2,bandai} --out DIR [--preset fast|paper] [--data DIR] [--pb-init ...]."""
     import argparse
     import json
 
@@ -340,8 +368,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--preset", default="fast", choices=("fast", "paper"))
     ap.add_argument("--data", type=Path, default=None, help="Bandai data folder (case 'bandai')")
+    ap.add_argument("--pb-init", default=None, choices=("circle", "features", "dynamics"),
+                    help="initial PB layout (default: the preset's)")
     args = ap.parse_args(argv)
     preset = get_preset(args.preset)
+    if args.pb_init is not None:
+        preset = preset.with_(pb_init=args.pb_init)
     if args.case == "case1":
         rep = case1(args.out, preset, progress=True)
         summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2")}
@@ -355,6 +387,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
             ap.error("case 'bandai' needs --data (the folder of dataset-1_*.bvh files)")
         rep = case_bandai(args.data, args.out, preset, progress=True)
         summary = {"accuracy": rep["accuracy"], "folds": [(f["held_out"], f["accuracy"]) for f in rep["folds"]]}
+        if "generation" in rep:
+            g = rep["generation"]
+            summary["generation"] = {"midpoints_between_ge2": g["midpoints_between_ge2"],
+                                     "speed_generated_vs_trained_mps": {
+                                         k: [round(v["generated"]["speed_mps"], 3), round(v["training"]["speed_mps"], 3)]
+                                         for k, v in g["closed_loop_10s"].items()}}
     print(json.dumps(summary, indent=2))
     return 0
 
