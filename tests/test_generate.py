@@ -41,6 +41,21 @@ def test_generation_is_deterministic_and_depends_on_pb(model):
     assert np.array_equal(c[0], a[0])  # starts from the given frame
 
 
+def test_default_start_is_the_own_pose_or_the_parents_blend(model):
+    from emosim.model.generate import start_features
+
+    names, cents = model.centroids()
+    first = {n: model.initial_features[model.emotions.index(n)] for n in names}
+    for n, c in zip(names, cents):  # a trained PB starts from its own training start pose
+        assert np.allclose(start_features(model, c)[0], first[n])
+    for name, pb in pb_targets(model, "midpoints"):  # a midpoint from the blend of its parents'
+        a, b = name.split("+")
+        assert np.allclose(start_features(model, pb)[0], 0.5 * (first[a] + first[b])), name
+    quarter = 0.75 * cents[0] + 0.25 * cents[1]
+    assert np.allclose(start_features(model, quarter)[0], 0.75 * first[names[0]] + 0.25 * first[names[1]])
+    assert np.allclose(generate_features(model, pb, 3)[0], start_features(model, pb)[0], atol=1e-6)  # float32 net
+
+
 def test_initial_clip_frames_are_kept(model):
     init = toy_clip("joy", "walk", seconds=0.2, fps=30.0)
     f = generate_features(model, model.pb[0], 15, init=init)

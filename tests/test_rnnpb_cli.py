@@ -41,11 +41,11 @@ def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
     assert table["rows_train"] == ["joy", "sadness", "fear"] and np.array(table["values"]).shape == (3, 3)
 
     # --pb-init reaches the checkpoint's resolved config and moves the initial layout
-    other = tmp_path / "walk_dyn.pt"
+    other = tmp_path / "walk_circle.pt"
     assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(other),
-                 "--epochs", "0", "--pb-init", "dynamics"]) == 0
+                 "--epochs", "0", "--pb-init", "circle"]) == 0
     dyn = json.loads(capsys.readouterr().out)["trained_pb"]
-    assert json.loads((tmp_path / "walk_dyn.config.json").read_text())["train"]["pb_init"] == "dynamics"
+    assert json.loads((tmp_path / "walk_circle.config.json").read_text())["train"]["pb_init"] == "circle"
     assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(other),
                  "--epochs", "0", "--pb-init", "features"]) == 0
     feat = json.loads(capsys.readouterr().out)["trained_pb"]

@@ -109,30 +109,6 @@ def test_feature_rho_places_similar_motions_close():
     assert np.allclose(rho.mean(0), 0.0)
 
 
-def test_dynamics_init_separates_motions_with_the_same_mean_posture():
-    from emosim.model.train import feature_rho
-
-    rng = np.random.default_rng(1)
-    t = np.linspace(0.0, 4.0 * np.pi, 200)[:, None]
-    pose = rng.normal(size=(1, 6))
-    still = np.tile(pose, (200, 1))  # groups 0 and 1: the same posture, still
-    still2 = still + 0.001 * rng.normal(size=still.shape)
-    moving = pose + 2.0 * np.sin(t + np.arange(6))  # group 2: same mean, large oscillation
-    groups = torch.tensor([0, 1, 2])
-    mean_only = feature_rho([still, still2, moving], groups, 2, 4.0).numpy()
-    dynamics = feature_rho([still, still2, moving], groups, 2, 4.0, with_std=True).numpy()
-
-    def still_vs_moving(rho):  # distance between the two still groups / still to moving
-        return np.linalg.norm(rho[1] - rho[0]) / np.linalg.norm(rho[2] - rho[0])
-
-    # Means alone barely tell the moving group from the still ones; with the
-    # standard deviations the two still groups sit together, far from it.
-    assert still_vs_moving(dynamics) < 0.05
-    assert still_vs_moving(mean_only) > 5 * still_vs_moving(dynamics)
-    m = train(_clips(), _tiny(fast(), epochs=0, pb_init="dynamics")).model
-    assert np.isfinite(m.pb).all() and m.min_pb_distance() > 0.0
-
-
 def test_pb_repel_gradient_matches_finite_differences():
     from emosim.model.train import _repel_grad
 

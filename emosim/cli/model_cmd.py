@@ -29,9 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="checkpoint to write (.pt)")
     p.add_argument("--seed", type=int, default=None, help="weight-init seed (default: the preset's)")
     p.add_argument("--epochs", type=int, default=None, help="epochs (default: the preset's)")
-    p.add_argument("--pb-init", default=None, choices=("circle", "features", "dynamics"),
-                   help="initial PB layout (default: the preset's; 'dynamics' favours generation of "
-                        "in-between PBs, 'features' recognition: see emosim.model.config)")
+    p.add_argument("--pb-init", default=None, choices=("circle", "features"),
+                   help="initial PB layout: evenly on a circle, or from the data's principal components "
+                        "(default: the preset's; see emosim.model.config)")
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
     p.add_argument("--resume", action="store_true", help="continue training the checkpoint at --out")

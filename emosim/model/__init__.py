@@ -9,7 +9,7 @@ Data flow: clips -> `Encoder` (normalised root-relative features) -> `train`
 from emosim.model.checkpoint import load_checkpoint, save_checkpoint
 from emosim.model.config import ModelConfig, Preset, RecognitionConfig, TrainConfig, fast, get_preset, paper
 from emosim.model.encoding import Encoder
-from emosim.model.generate import generate, generate_features, pb_targets
+from emosim.model.generate import generate, generate_features, pb_targets, start_features
 from emosim.model.recognize import Recognition, StreamingRecognizer, StreamStep, distance_table, recognize
 from emosim.model.rnnpb import RNNPB, SinglePBGradient, pb_from_rho
 from emosim.model.train import TrainResult, TrainState, train
@@ -40,5 +40,6 @@ __all__ = [
     "pb_targets",
     "recognize",
     "save_checkpoint",
+    "start_features",
     "train",
 ]

@@ -77,9 +77,10 @@ def midpoint_report(model: TrainedRNNPB, seconds: float, out_fps: float | None =
     parents, widened by `tol` times the parents' difference (generation noise).
     Every clip (parents and midpoints alike) is generated for `warmup_s` +
     `seconds` and measured on the last `seconds` only: generation starts from
-    a training clip's first frame (that of the nearest trained PB), and the
-    transient from that borrowed pose onto the PB's own attractor is not part
-    of the motion the PB encodes (`fast` preset, seeds 0-4: standing
+    a training start pose (`generate.start_features`: a parent's own, the
+    blend of both parents' for a midpoint), and the transient from that
+    borrowed pose onto the PB's own attractor is not part of the motion the
+    PB encodes (`fast` preset, seeds 0-4, before the blended start: standing
     midpoints between their parents on >= 2 features 5, 5, 3, 7, 6 of 10
     without the transient vs 5, 4, 4, 5, 4 with it; walks about the same,
     7-9 of 10 either way).
@@ -368,7 +369,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--preset", default="fast", choices=("fast", "paper"))
     ap.add_argument("--data", type=Path, default=None, help="Bandai data folder (case 'bandai')")
-    ap.add_argument("--pb-init", default=None, choices=("circle", "features", "dynamics"),
+    ap.add_argument("--pb-init", default=None, choices=("circle", "features"),
                     help="initial PB layout (default: the preset's)")
     args = ap.parse_args(argv)
     preset = get_preset(args.preset)

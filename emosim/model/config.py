@@ -29,19 +29,17 @@ Case 2 train in seconds to a minute on 2 cores:
   training (`pb_noise`, off here) smooths the PB -> motion map a little
   more (walk midpoints 9, 8, 9, 7, 9 of 10 with 0.05) but makes the net
   less sensitive to the PB and unseen-take recognition fell to 0.77;
-* `pb_init="dynamics"` (not the default) adds each emotion's feature
-  standard deviations over time to that PCA, so how much a motion moves
-  places it as well as its mean posture. It trades recognition for
-  generation: walk midpoints between their parents on >= 2 of 3 features
-  10, 9, 8, 8, 9 of 10 over seeds 0-4 (vs 8, 8, 9, 7, 7 with "features"),
-  stand midpoints 6, 6, 7 of 10 over seeds 0-2 (vs 5, 5 for seeds 0-1),
-  but Case 2 unseen-take accuracy 0.93, 0.97, 1.0, 0.97, 0.93 (vs 1.0,
-  1.0, 1.0, 0.93, 0.97). Tried for the midpoints and dropped (no gain over
-  seeds 0-3): a PB-linearity prior pulling predictions at PBs between two
-  trained ones towards the blend of theirs (weights 1-50), freezing the
-  initial layout, PCA of the emotion features themselves, a flatter
-  (1-D) layout, PB radius 1 or 2, input noise 0.15 or 0.5, alpha_max 0.95,
-  PB noise 0.03, and four training takes instead of two;
+* tried for the Case 1 midpoints and dropped (walk and stand midpoints
+  between their parents, seeds 0-3 or 0-4, no better than this preset):
+  adding the features' standard deviations over time to the PCA layout,
+  PCA of the emotion features (speed, arm swing, head and trunk pitch)
+  instead, a ring or a flatter (1-D) layout, a frozen layout, PB radius 1
+  or 2, a PB-linearity prior pulling predictions at PBs between two trained
+  ones towards the blend of theirs (weights 1-50), L2 on W_pb or a smaller
+  W_pb init, input noise 0.15 or 0.5, alpha_max 0.95, PB noise 0.03, one
+  PB per sequence, four training takes or 10 s clips instead of two 5 s
+  takes. What did help walks was where generation starts (see
+  `generate.start_features`);
 * a spread prior on the emotion PBs (`pb_repel` 0.3: rho also descends
   0.3 sum_{i<j} 1 / |pb_i - pb_j|^2; the weights do not see it), so two
   emotions' PBs cannot drift onto each other: with it Case 2 accuracy over
@@ -135,10 +133,7 @@ class TrainConfig:
         pb_init: "circle" (rho spread evenly on a circle / sphere shell of
             radius `pb_init_radius`) or "features" (rho from the first P
             principal components of each group's mean normalised features,
-            scaled to radius `pb_init_radius`: similar motions start close) or
-            "dynamics" (the same from each group's feature means AND standard
-            deviations over time, so a group's amount of movement places it
-            too; see the module docstring for what it trades).
+            scaled to radius `pb_init_radius`: similar motions start close).
         seed: seed of the weight init (and of the input noise).
     """
 
@@ -176,8 +171,8 @@ class TrainConfig:
             raise ConfigError(f"unknown pb_per {self.pb_per!r}; expected sequence or emotion")
         if self.pb_rule not in ("paper", "adam"):
             raise ConfigError(f"unknown pb_rule {self.pb_rule!r}; expected paper or adam")
-        if self.pb_init not in ("circle", "features", "dynamics"):
-            raise ConfigError(f"unknown pb_init {self.pb_init!r}; expected circle, features or dynamics")
+        if self.pb_init not in ("circle", "features"):
+            raise ConfigError(f"unknown pb_init {self.pb_init!r}; expected circle or features")
         if self.pb_noise < 0 or self.pb_repel < 0:
             raise ConfigError(f"pb_noise={self.pb_noise}, pb_repel={self.pb_repel}: expected values >= 0")
         if not (0.0 <= self.alpha_max <= 1.0):

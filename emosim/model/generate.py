@@ -19,7 +19,7 @@ from emosim.data.clip import Clip
 from emosim.errors import ConfigError, ShapeError
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["generate", "generate_features", "pb_targets", "rho_from_pb", "enforce_bone_lengths"]
+__all__ = ["generate", "generate_features", "pb_targets", "rho_from_pb", "enforce_bone_lengths", "start_features"]
 
 
 def rho_from_pb(pb: np.ndarray) -> np.ndarray:
@@ -58,14 +58,40 @@ def enforce_bone_lengths(positions: np.ndarray, lengths_m: np.ndarray) -> np.nda
     return out
 
 
+def start_features(model: TrainedRNNPB, pb: np.ndarray) -> np.ndarray:
+    """(1, D) the default first frame for a PB: a training start pose, blended along PB space.
+
+    Each emotion contributes the first frame of its first training sequence.
+    The PB is projected onto the nearest segment between two emotion
+    centroids, at fraction s along it, and the two start frames are blended
+    with weights 1 - s and s: a trained PB starts from its own training start
+    pose, the midpoint of two emotions from the blend of theirs. (Starting a
+    midpoint from the pose of whichever trained PB is nearest put diagonal
+    midpoints in a third emotion's basin: synthetic Case 1 walk midpoints
+    between their parents on >= 2 of 3 features, seeds 0-4, 39/50 that way,
+    46/50 with the blend.)
+    """
+    names, cents = model.centroids()
+    first = np.stack([model.initial_features[model.emotions.index(n)] for n in names])
+    if len(names) == 1:
+        return first[:1]
+    best = (np.inf, 0, 0, 0.0)
+    for i, j in itertools.combinations(range(len(names)), 2):
+        seg = cents[j] - cents[i]
+        s = float(np.clip(np.dot(pb - cents[i], seg) / max(float(np.dot(seg, seg)), 1e-12), 0.0, 1.0))
+        d = float(np.linalg.norm(pb - (cents[i] + s * seg)))
+        if d < best[0] - 1e-12:
+            best = (d, i, j, s)
+    _, i, j, s = best
+    return ((1.0 - s) * first[i] + s * first[j])[None]
+
+
 def _initial(model: TrainedRNNPB, pb: np.ndarray, init: np.ndarray | Clip | None) -> np.ndarray:
     """(k, D) normalised initial frames."""
     if init is None:
         if model.initial_features is None:
             return np.zeros((1, model.encoder.dim))
-        # The first frame of the training sequence whose PB is nearest: a pose the net knows.
-        i = int(np.argmin(np.linalg.norm(model.pb - pb[None], axis=1)))
-        return model.initial_features[i:i + 1]
+        return start_features(model, pb)
     if isinstance(init, Clip):
         return model.encoder.encode(init)
     arr = np.atleast_2d(np.asarray(init, dtype=np.float64))
@@ -95,9 +121,9 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
         model: a trained network.
         pb: (P,) PB activation in (0, 1)^P.
         seconds: length of the clip (frames = seconds * model rate + 1).
-        init: initial frames: None (the first frame of the nearest trained
-            sequence), a Clip (all its frames are fed teacher-forced first) or
-            normalised features (k, D).
+        init: initial frames: None (`start_features`: a training start pose,
+            blended between two emotions' for PBs between them), a Clip (all
+            its frames are fed teacher-forced first) or normalised features (k, D).
         out_fps: resample the result to this rate (e.g. 120 Hz); default the model rate.
         emotion: label of the returned clip (default: nearest trained emotion).
         rigid: set every bone to the training clips' mean length (the network

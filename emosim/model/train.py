@@ -130,23 +130,16 @@ def initial_rho(n: int, pb_size: int, radius: float, seed: int) -> torch.Tensor:
     return radius * v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
 
 
-def feature_rho(feats: Sequence[np.ndarray], groups: torch.Tensor, pb_size: int, radius: float,
-                with_std: bool = False) -> torch.Tensor:
+def feature_rho(feats: Sequence[np.ndarray], groups: torch.Tensor, pb_size: int, radius: float) -> torch.Tensor:
     """Initial rho (n_groups, P) float64 from the data: PCA of each group's mean normalised features.
 
     Groups whose motions are alike start close together, so the PB layout
     follows the motions' own similarity (features of one group lie between
     those of its neighbours) instead of an arbitrary order on a circle. The
-    points are centred and scaled so the farthest lies at `radius`. With
-    `with_std` each group is described by its features' standard deviations
-    over time as well as their means, so how much a motion moves (arm swing,
-    sway) places it, not only its average posture.
+    points are centred and scaled so the farthest lies at `radius`.
     """
     n = int(groups.max()) + 1
-    rows = [np.concatenate([f for f, g in zip(feats, groups.tolist()) if g == k]) for k in range(n)]
-    mean = np.stack([r.mean(0) for r in rows])
-    if with_std:
-        mean = np.concatenate([mean, np.stack([r.std(0) for r in rows])], axis=1)
+    mean = np.stack([np.concatenate([f for f, g in zip(feats, groups.tolist()) if g == k]).mean(0) for k in range(n)])
     mean -= mean.mean(0)
     _, _, vt = np.linalg.svd(mean, full_matrices=False)
     z = np.zeros((n, pb_size))
@@ -211,9 +204,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
             src = [c.resample(mc.fps) for c in src]
         encoder = Encoder.fit(src, view)
         net = RNNPB(encoder.dim, mc.hidden, mc.pb_size, seed=tc.seed, dtype=dtype)
-        if tc.pb_init in ("features", "dynamics"):
-            rho0 = feature_rho([encoder.encode(c) for c in src], groups, mc.pb_size, tc.pb_init_radius,
-                               with_std=tc.pb_init == "dynamics")
+        if tc.pb_init == "features":
+            rho0 = feature_rho([encoder.encode(c) for c in src], groups, mc.pb_size, tc.pb_init_radius)
         else:
             rho0 = initial_rho(n_groups, mc.pb_size, tc.pb_init_radius, tc.seed)
         model = TrainedRNNPB(net=net, encoder=encoder, preset=preset, rho=rho0[groups],
