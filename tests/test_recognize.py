@@ -85,6 +85,19 @@ def test_streaming_emits_one_step_per_frame(model):
     assert not np.allclose(steps[0].pb, steps[-1].pb)  # the PB moved
 
 
+@pytest.mark.parametrize("behaviour, view, root", [("stand", "full", "offset"), ("walk", "full", "velocity"),
+                                                   ("stand", "upper", "velocity")])
+def test_auto_root_encoding_and_streamed_features_match_the_encoder(behaviour, view, root):
+    clips = [toy_clip(e, behaviour, take=0, seconds=1.0, fps=30.0, view=view) for e in ("joy", "sadness")]
+    m = train(clips, fast().with_(hidden=6, epochs=1)).model
+    assert m.encoder.root == root  # "auto": offsets for 26-joint stands only
+    clip = toy_clip("fear", behaviour, take=3, seconds=1.0, fps=30.0, view=view)
+    sr = StreamingRecognizer(m, dataclasses.replace(m.preset.recognition, stream_window=100))
+    sr.run(clip)
+    streamed = np.stack(sr._features)  # every frame but the last (its feature needs the next frame)
+    assert np.allclose(streamed, m.encoder.encode(clip)[:-1], atol=1e-9)
+
+
 def test_classify_and_distance_table(model):
     names, cents = model.centroids()
     labels, dist, conf = model.classify(cents)

@@ -79,18 +79,27 @@ class ModelConfig:
         fps: rate the model runs at (Hz); clips are resampled to it. None keeps
             the training clips' own rate.
         dtype: "float32" or "float64" for the numerics.
+        root: encoding of the root's horizontal motion (`emosim.model.encoding`):
+            "velocity", "offset" (from the first frame), or "auto": offset for
+            26-joint standing clips, velocity otherwise (walks travel; a
+            Kinect torso's position drifts with the camera noise, and on the
+            synthetic Kinect stands offsets cut Case 2 unseen-take accuracy
+            to 0.80-0.93 over seeds 0-2).
     """
 
     hidden: int = 100
     pb_size: int = 2
     fps: float | None = None
     dtype: str = "float32"
+    root: str = "auto"
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.pb_size < 1:
             raise ConfigError(f"hidden={self.hidden}, pb_size={self.pb_size}: expected positive sizes")
         if self.dtype not in ("float32", "float64"):
             raise ConfigError(f"unknown dtype {self.dtype!r}; expected float32 or float64")
+        if self.root not in ("velocity", "offset", "auto"):
+            raise ConfigError(f"unknown root encoding {self.root!r}; expected velocity, offset or auto")
         if self.fps is not None and self.fps <= 0:
             raise ConfigError(f"fps={self.fps}: expected a positive rate or None")
 

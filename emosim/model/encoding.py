@@ -12,6 +12,14 @@ normalisation):
   frame, in the heading frame of this frame, times fps;
 * yaw_rate_radps: the (wrapped) heading change to the next frame, times fps.
 
+With `root="offset"` (standing: one stays in place) the last three raw
+features are instead the root's horizontal offset from frame 0, in the
+heading frame of frame 0, and the heading change since frame 0: bounded, so
+a generated stand cannot wander off by integrating small velocity errors
+(synthetic Case 1 stands, seeds 0-4: PB midpoints between their parents on
+>= 2 of 3 features 30/50 with offsets vs 23/50 with velocities, whose midpoint
+stands drifted up to 0.07 m/s, 35 cm in 5 s).
+
 The root is the pelvis for the full view and the torso (T8) for the 9-joint
 upper view. Because the global position and heading are not in the features,
 a network trained on them can walk for any length: `Encoder.decode`
@@ -34,7 +42,10 @@ from emosim.data.clip import Clip
 from emosim.data.skeleton import check_positions, heading_angles
 from emosim.errors import ConfigError, DataError, ShapeError
 
-__all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index"]
+__all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index", "ROOT_MODES"]
+
+#: How the root's horizontal motion is encoded: per-frame velocities, or offsets from frame 0.
+ROOT_MODES: tuple[str, ...] = ("velocity", "offset")
 
 #: Normalisation never divides by less than this (a constant feature, e.g. a
 #: fixed bone, would otherwise blow up to huge values).
@@ -73,29 +84,42 @@ def root_start(clip: Clip) -> tuple[float, float, float]:
     return float(clip.positions[0, r, 0]), float(clip.positions[0, r, 1]), yaw0
 
 
-def raw_features(positions: np.ndarray, fps: float) -> np.ndarray:
-    """Un-normalised features (T, D) of positions (T, 26, 3) or (T, 9, 3) metres at `fps`."""
+def _check_root(root: str) -> None:
+    if root not in ROOT_MODES:
+        raise ConfigError(f"unknown root encoding {root!r}; expected one of {', '.join(ROOT_MODES)}")
+
+
+def raw_features(positions: np.ndarray, fps: float, root: str = "velocity") -> np.ndarray:
+    """Un-normalised features (T, D) of positions (T, 26, 3) or (T, 9, 3) metres at `fps`.
+
+    `root`: "velocity" (the last three features are the root's velocity and
+    yaw rate) or "offset" (its offset and heading change from frame 0).
+    """
+    _check_root(root)
     pos = check_positions(positions, joints=None)
     view = "full" if pos.shape[1] == NUM_JOINTS else "upper"
     r = root_index(view)
     T = pos.shape[0]
     yaw = np.unwrap(heading_angles(pos))
     rot_inv = _rot2(-yaw)  # world -> heading frame
-    root = pos[:, r]
-    rel = np.delete(pos - root[:, None], r, axis=1)  # (T, J-1, 3)
+    root_m = pos[:, r]
+    rel = np.delete(pos - root_m[:, None], r, axis=1)  # (T, J-1, 3)
     rel_xy = np.einsum("tij,tkj->tki", rot_inv, rel[..., :2])
     pose = np.concatenate([rel_xy, rel[..., 2:]], axis=-1).reshape(T, -1)
     vel = np.zeros((T, 3))
-    if T > 1:
-        dxy = np.diff(root[:, :2], axis=0)
+    if root == "offset":
+        vel[:, :2] = (root_m[:, :2] - root_m[:1, :2]) @ rot_inv[0].T
+        vel[:, 2] = yaw - yaw[0]
+    elif T > 1:
+        dxy = np.diff(root_m[:, :2], axis=0)
         vel[:-1, :2] = np.einsum("tij,tj->ti", rot_inv[:-1], dxy) * fps
         vel[:-1, 2] = np.diff(yaw) * fps
         vel[-1] = vel[-2]
-    return np.concatenate([pose, root[:, 2:3], vel], axis=1)
+    return np.concatenate([pose, root_m[:, 2:3], vel], axis=1)
 
 
 def features_to_positions(features: np.ndarray, fps: float, view: str,
-                          start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+                          start: tuple[float, float, float] = (0.0, 0.0, 0.0), root: str = "velocity") -> np.ndarray:
     """Integrate raw features (T, D) back to positions (T, J, 3) metres.
 
     Args:
@@ -103,25 +127,32 @@ def features_to_positions(features: np.ndarray, fps: float, view: str,
         fps: frame rate used to integrate the velocities.
         view: "full" or "upper".
         start: root (x_m, y_m, yaw_rad) at frame 0.
+        root: the root encoding of `features` ("velocity" or "offset").
     """
+    _check_root(root)
     D = feature_dim(view)
     f = np.asarray(features, dtype=np.float64)
     if f.ndim != 2 or f.shape[1] != D:
         raise ShapeError(f"{view} features", f"(T, {D})", f.shape)
     T, J, r = f.shape[0], _n_joints(view), root_index(view)
     vel = f[:, -3:]
-    yaw = start[2] + np.concatenate([[0.0], np.cumsum(vel[:-1, 2]) / fps])
+    if root == "offset":
+        yaw = start[2] + vel[:, 2]
+    else:
+        yaw = start[2] + np.concatenate([[0.0], np.cumsum(vel[:-1, 2]) / fps])
     rot = _rot2(yaw)
-    root = np.zeros((T, 3))
-    root[0, :2] = start[:2]
-    if T > 1:
+    root_m = np.zeros((T, 3))
+    root_m[:, :2] = start[:2]
+    if root == "offset":
+        root_m[:, :2] += vel[:, :2] @ _rot2(np.array([start[2]]))[0].T
+    elif T > 1:
         step = np.einsum("tij,tj->ti", rot[:-1], vel[:-1, :2]) / fps
-        root[1:, :2] = root[0, :2] + np.cumsum(step, axis=0)
-    root[:, 2] = f[:, -4]
+        root_m[1:, :2] += np.cumsum(step, axis=0)
+    root_m[:, 2] = f[:, -4]
     rel = f[:, : 3 * (J - 1)].reshape(T, J - 1, 3)
     rel_xy = np.einsum("tij,tkj->tki", rot, rel[..., :2])
     rel_world = np.concatenate([rel_xy, rel[..., 2:]], axis=-1)
-    pos = np.insert(rel_world, r, 0.0, axis=1) + root[:, None]
+    pos = np.insert(rel_world, r, 0.0, axis=1) + root_m[:, None]
     return pos
 
 
@@ -134,14 +165,17 @@ class Encoder:
         mean: (D,) feature mean over the training frames.
         std: (D,) feature standard deviation (floored at 1e-3).
         fps: frame rate of the training clips (generation integrates at this rate).
+        root: root encoding, "velocity" or "offset" (see the module docstring).
     """
 
     view: str
     mean: np.ndarray
     std: np.ndarray
     fps: float = DEFAULT_FPS
+    root: str = "velocity"
 
     def __post_init__(self) -> None:
+        _check_root(self.root)
         D = feature_dim(self.view)
         for name in ("mean", "std"):
             arr = np.asarray(getattr(self, name), dtype=np.float64).copy()
@@ -158,7 +192,7 @@ class Encoder:
         return feature_dim(self.view)
 
     @classmethod
-    def fit(cls, clips: Sequence[Clip], view: str | None = None) -> "Encoder":
+    def fit(cls, clips: Sequence[Clip], view: str | None = None, root: str = "velocity") -> "Encoder":
         """Fit mean/std on the frames of `clips` (all of the same view and fps)."""
         if not clips:
             raise DataError("Encoder.fit: no clips given")
@@ -170,8 +204,8 @@ class Encoder:
         fps = clips[0].fps
         if any(abs(c.fps - fps) > 1e-9 for c in clips):
             raise DataError(f"Encoder.fit: clips have different fps {sorted({c.fps for c in clips})}; resample first")
-        feats = np.concatenate([raw_features(c.positions, c.fps) for c in clips])
-        return cls(view=view, mean=feats.mean(0), std=np.maximum(feats.std(0), _STD_FLOOR), fps=fps)
+        feats = np.concatenate([raw_features(c.positions, c.fps, root) for c in clips])
+        return cls(view=view, mean=feats.mean(0), std=np.maximum(feats.std(0), _STD_FLOOR), fps=fps, root=root)
 
     def _check_clip(self, clip: Clip) -> Clip:
         if self.view == "upper" and clip.view == "full":
@@ -185,7 +219,7 @@ class Encoder:
     def encode(self, clip: Clip) -> np.ndarray:
         """Normalised features (T, D) of a clip (resampled to the encoder's fps if needed)."""
         clip = self._check_clip(clip)
-        return (raw_features(clip.positions, clip.fps) - self.mean) / self.std
+        return (raw_features(clip.positions, clip.fps, self.root) - self.mean) / self.std
 
     def decode(self, features: np.ndarray, start: tuple[float, float, float] = (0.0, 0.0, 0.0), **labels) -> Clip:
         """A Clip from normalised features (T, D); `labels` go to the Clip (emotion=..., behaviour=...)."""
@@ -193,7 +227,7 @@ class Encoder:
         if f.ndim != 2 or f.shape[1] != self.dim:
             raise ShapeError(f"{self.view} features", f"(T, {self.dim})", f.shape)
         raw = f * self.std + self.mean
-        pos = features_to_positions(raw, self.fps, self.view, start)
+        pos = features_to_positions(raw, self.fps, self.view, start, self.root)
         labels.setdefault("source", "rnnpb")
         return Clip(positions=pos, fps=self.fps, **labels)
 
@@ -201,11 +235,11 @@ class Encoder:
         """Plain types and tensors only, for torch.save(weights_only=True) checkpoints."""
         import torch
 
-        return {"view": self.view, "fps": float(self.fps),
+        return {"view": self.view, "fps": float(self.fps), "root": self.root,
                 "mean": torch.from_numpy(np.array(self.mean)), "std": torch.from_numpy(np.array(self.std))}
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "Encoder":
         """Inverse of `state_dict`."""
-        return cls(view=str(state["view"]), fps=float(state["fps"]),
+        return cls(view=str(state["view"]), fps=float(state["fps"]), root=str(state.get("root", "velocity")),
                    mean=np.asarray(state["mean"].numpy()), std=np.asarray(state["std"].numpy()))

@@ -230,6 +230,7 @@ class StreamingRecognizer:
             mid = np.clip(model.pb.mean(0), 1e-6, 1 - 1e-6)
             rho0 = np.log(mid / (1 - mid))
         self._positions: collections.deque = collections.deque(maxlen=2)
+        self._first: np.ndarray | None = None  # stream start: the origin of "offset" root features
         self._features: collections.deque = collections.deque(maxlen=cfg.stream_window)
         self._frame = -1
         self._grad = SinglePBGradient(model.net, cfg.alpha, self.loss)
@@ -250,9 +251,15 @@ class StreamingRecognizer:
             raise ShapeError("streamed frame", f"({J}, 3)", pos.shape)
         self._frame += 1
         self._positions.append(pos)
+        if self._first is None:
+            self._first = pos
         if len(self._positions) == 2:
-            # The feature of the previous frame needs this frame (its velocity).
-            f = raw_features(np.stack(self._positions), enc.fps)[0]
+            # The feature of the previous frame needs this frame (its velocity);
+            # offsets are taken from the first frame of the stream.
+            if enc.root == "offset":
+                f = raw_features(np.stack([self._first, self._positions[0]]), enc.fps, "offset")[1]
+            else:
+                f = raw_features(np.stack(self._positions), enc.fps)[0]
             self._features.append((f - enc.mean) / enc.std)
         if len(self._features) >= 3:
             x = np.stack(self._features)

@@ -202,7 +202,10 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         src = [c.upper() if view == "upper" else c for c in clips]
         if mc.fps is not None:
             src = [c.resample(mc.fps) for c in src]
-        encoder = Encoder.fit(src, view)
+        root = mc.root
+        if root == "auto":
+            root = "offset" if view == "full" and clips[0].behaviour == "stand" else "velocity"
+        encoder = Encoder.fit(src, view, root=root)
         net = RNNPB(encoder.dim, mc.hidden, mc.pb_size, seed=tc.seed, dtype=dtype)
         if tc.pb_init == "features":
             rho0 = feature_rho([encoder.encode(c) for c in src], groups, mc.pb_size, tc.pb_init_radius)
