@@ -12,6 +12,8 @@ RightToe the ball of the foot.
 
 from __future__ import annotations
 
+import re
+
 __all__ = [
     "JOINT_NAMES",
     "NUM_JOINTS",
@@ -164,13 +166,7 @@ HUMANOID_GEOMS: tuple[str, ...] = (HUMANOID_FLOOR_GEOM,) + HUMANOID_BODIES
 #: The box geoms that carry the weight: right foot, right toe, left foot, left toe.
 HUMANOID_FOOT_GEOMS: tuple[str, ...] = ("right_foot", "right_toe", "left_foot", "left_toe")
 #: Keypoint site of each of the 26 skeleton joints, in JOINT_NAMES order.
-HUMANOID_KEYPOINT_SITES: tuple[str, ...] = (
-    "kp_pelvis", "kp_l5", "kp_l3", "kp_t12", "kp_t8", "kp_neck", "kp_head", "kp_head_top",
-    "kp_right_shoulder", "kp_right_upper_arm", "kp_right_forearm", "kp_right_hand", "kp_right_hand_tip",
-    "kp_left_shoulder", "kp_left_upper_arm", "kp_left_forearm", "kp_left_hand", "kp_left_hand_tip",
-    "kp_right_upper_leg", "kp_right_lower_leg", "kp_right_foot", "kp_right_toe",
-    "kp_left_upper_leg", "kp_left_lower_leg", "kp_left_foot", "kp_left_toe",
-)
+HUMANOID_KEYPOINT_SITES: tuple[str, ...] = tuple("kp_" + re.sub(r"(?<!^)(?=[A-Z])", "_", j).lower() for j in JOINT_NAMES)
 #: Skeleton joint name -> the humanoid site that follows it.
 SKELETON_TO_SITE: dict[str, str] = dict(zip(JOINT_NAMES, HUMANOID_KEYPOINT_SITES))
 #: Box sites under the soles that the touch sensors read, in HUMANOID_FOOT_GEOMS order.

@@ -346,13 +346,11 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
     stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips")
     videos = []
 
-    def cell(key, ref_map, mode="kinematic"):
+    def cell(key, ref_map):  # kinematic playback of a reference
         ref = ref_map.get(key)
         if ref is None:
             return None
-        model, _ = model_and_spec(ref)
-        qpos = ref.qpos if mode == "kinematic" else track(ref, TrackConfig(mode=mode, stop_on_fall=False), model=model).qpos
-        return GridCell(model, qpos, ref.fps, label=f"{key[1]} {key[0]}", skeleton=ref.target_positions_m[: len(qpos)])
+        return GridCell(ref.model(), ref.qpos, ref.fps, label=f"{key[1]} {key[0]}", skeleton=ref.target_positions_m)
 
     rows_gen = [[cell((b, e), refs) for b in ("stand", "walk")] for e in EMOTIONS]
     if any(c for r in rows_gen for c in r):
@@ -369,8 +367,8 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
         ref = refs.get(("walk", e))
         if ref is None:
             continue
-        model, _ = model_and_spec(ref)
-        roll = track(ref, TrackConfig(mode="assist", stop_on_fall=False), model=model)
+        model, spec = model_and_spec(ref)  # the body fitted to this reference, weld added from its spec
+        roll = track(ref, TrackConfig(mode="assist", stop_on_fall=False), model=model, spec=spec)
         clip, pb = generated[("walk", e)]
         size = (320, 240) if config.quick else (640, 480)
         timed(f"video_{e}", lambda: render_video(out / f"walk_{e}_assist.mp4", model, roll.qpos, fps=ref.fps, width=size[0],

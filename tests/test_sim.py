@@ -113,3 +113,16 @@ def test_same_input_same_rollout(model):
     b = track_arrays(model, q, fps=120.0, config=TrackConfig(mode="assist"))
     np.testing.assert_array_equal(a.qpos, b.qpos)
     np.testing.assert_array_equal(a.residual_wrench, b.residual_wrench)
+
+
+def test_assist_on_a_scaled_model_needs_its_spec():
+    from emosim.constants import BONES
+    from emosim.humanoid import scaled_spec
+
+    spec = scaled_spec(np.full(len(BONES), 1.1))
+    scaled = spec.copy().compile()
+    q = _standing(scaled, 30)
+    with pytest.raises(SimulationError, match="pass the spec"):
+        track_arrays(scaled, q, fps=120.0, config=TrackConfig(mode="assist"))  # would weld the stock humanoid
+    roll = track_arrays(scaled, q, fps=120.0, config=TrackConfig(mode="assist"), spec=spec)
+    assert roll.stop_reason == "completed"

@@ -126,11 +126,11 @@ def _render(args: argparse.Namespace) -> int:
     from emosim.sim import TrackConfig, model_and_spec, track
 
     reference, clip = load_reference(args.motion)
-    model, _ = model_and_spec(reference)
+    model, spec = model_and_spec(reference)
     if args.mode == "kinematic":
         qpos = reference.qpos
     else:
-        roll = track(reference, TrackConfig(mode=args.mode, stop_on_fall=False))
+        roll = track(reference, TrackConfig(mode=args.mode, stop_on_fall=False), model=model, spec=spec)
         qpos = roll.qpos
     n = qpos.shape[0]
     skeleton = None if args.ghost == "none" else reference.target_positions_m[:n]

@@ -27,7 +27,9 @@ from emosim.evaluate.metrics import (
 )
 from emosim.evaluate.self_collision import SelfCollisionProbe
 from emosim.io import atomic_write_json, atomic_write_text
+from emosim.errors import SimulationError
 from emosim.sim import Rollout, TrackConfig, track_arrays
+from emosim.sim.tracker import same_humanoid
 from emosim.sim.tracker import model_and_spec
 
 __all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_markdown", "write_reports"]
@@ -105,7 +107,11 @@ def evaluate_arrays(
     reference.update(inverse_dynamics_root_residual(model, kin.qpos, kin.qvel, fps, kin.foot_corners_world_m))
     reference.update(joint_limit_violations(model, qpos_ref))
     if config.self_collision:
-        reference.update(SelfCollisionProbe(spec).sequence(qpos_ref))
+        probe = SelfCollisionProbe(spec)
+        if not same_humanoid(model, probe.model):
+            raise SimulationError("self-collision probe: the model given is not the one its spec builds: pass "
+                                  "the spec the reference was made with (Reference.spec())")
+        reference.update(probe.sequence(qpos_ref))
     report["reference"] = reference
 
     for mode in config.modes:

@@ -97,6 +97,13 @@ def model_and_spec(reference=None):
     return spec.copy().compile(), spec
 
 
+def same_humanoid(model, built) -> bool:
+    """Whether `built` (compiled from a spec, perhaps with bodies appended) has `model`'s joints and bodies."""
+    n = model.nbody
+    return ((model.nq, model.nv) == (built.nq, built.nv) and built.nbody >= n
+            and np.allclose(built.body_mass[:n], model.body_mass) and np.allclose(built.body_pos[:n], model.body_pos))
+
+
 def track(reference, config: TrackConfig = TrackConfig(), model=None, spec=None) -> Rollout:
     """Run a Reference (anything with qpos (T, nq), fps and optionally qvel, bone_scales) in physics.
 
@@ -122,11 +129,14 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
     import mujoco
 
     if config.mode == "assist" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY) < 0:
-        plain_nq, plain_nv = model.nq, model.nv
+        plain = model
         model = assist_model(spec)
-        if (model.nq, model.nv) != (plain_nq, plain_nv):
-            raise SimulationError(f"the assist model has nq={model.nq}, nv={model.nv}; the reference's model has "
-                                  f"nq={plain_nq}, nv={plain_nv}: pass the spec the reference was made with")
+        # Without a spec the weld goes on the stock humanoid: a scaled or fitted model has the
+        # same nq/nv but other bodies, so compare what was built with what was given.
+        if not same_humanoid(plain, model):
+            raise SimulationError("assist mode: the model given is not the one its spec builds (nq "
+                                  f"{plain.nq} vs {model.nq}, or other body masses/offsets): pass the spec the "
+                                  "reference was made with (Reference.spec()), or a model from assist_model(spec)")
 
     start_wall = time.perf_counter()
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
