@@ -27,7 +27,7 @@ from emosim.constants import (
 from emosim.data.skeleton import bone_lengths, check_positions
 from emosim.errors import ConfigError, RetargetError
 
-__all__ = [
+__all__ = ["finite_difference_qvel", 
     "model_path",
     "load_spec",
     "load_model",
@@ -242,3 +242,20 @@ def fitted_spec(bone_scales: np.ndarray, body_pos_m: np.ndarray | None = None, s
         for i in range(model.nsite):
             spec.site(model.site(i).name).pos = site_pos_m[i]
     return spec
+
+
+def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:
+    """(T, nv) velocities by central differences (one-sided at the ends), via mj_differentiatePos.
+
+    mj_differentiatePos handles the free joint's quaternion (angular velocity in the body frame,
+    MuJoCo's convention for qvel).
+    """
+    T = qpos.shape[0]
+    qvel = np.zeros((T, model.nv))
+    if T < 2:
+        return qvel
+    dt = 1.0 / float(fps)
+    for t in range(T):
+        a, b = max(t - 1, 0), min(t + 1, T - 1)
+        mujoco.mj_differentiatePos(model, qvel[t], (b - a) * dt, qpos[a], qpos[b])
+    return qvel

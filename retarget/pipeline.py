@@ -12,6 +12,7 @@ from emosim.data.clip import Clip
 from emosim.data.metrics import foot_skate_mps
 from emosim.errors import RetargetError
 from retarget.calibrate import calibrate
+from emosim.humanoid import finite_difference_qvel  # re-exported: it belongs to the humanoid, not the solver
 from retarget.config import RetargetConfig
 from retarget.contacts import detect_stance
 from retarget.joint_map import JointMap, load_joint_map
@@ -19,23 +20,6 @@ from retarget.reference import Reference
 from retarget.solve import solve_sequence
 
 __all__ = ["retarget", "evaluate", "finite_difference_qvel", "joint_jitter", "stance_skate_mps"]
-
-
-def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:
-    """(T, nv) velocities by central differences (one-sided at the ends), via mj_differentiatePos.
-
-    mj_differentiatePos handles the free joint's quaternion (angular velocity in the body frame,
-    MuJoCo's convention for qvel).
-    """
-    T = qpos.shape[0]
-    qvel = np.zeros((T, model.nv))
-    if T < 2:
-        return qvel
-    dt = 1.0 / float(fps)
-    for t in range(T):
-        a, b = max(t - 1, 0), min(t + 1, T - 1)
-        mujoco.mj_differentiatePos(model, qvel[t], (b - a) * dt, qpos[a], qpos[b])
-    return qvel
 
 
 def joint_jitter(hinge_rad: np.ndarray, fps: float) -> float:

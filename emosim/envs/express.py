@@ -122,7 +122,7 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
         n_obs = 1 + 4 + nu + self.model.nv + 4 + 2 * P + 1
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
-        self._pb, self._conf = self.net.pb.mean(0), 0.0
+        self._pb, self._conf, self._emotion = self.net.pb.mean(0), 0.0, None
 
     def _obs(self) -> np.ndarray:
         d = self.data
@@ -141,7 +141,7 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         self._start_height = float(self.data.xpos[self._pelvis, 2])
         self._recognizer = self._recognizer_cls(self.net)
         step = self._recognizer.push(self.data.site_xpos[self._sites])
-        self._pb, self._conf = step.pb, step.confidence
+        self._pb, self._conf, self._emotion = step.pb, step.confidence, step.emotion
         return self._obs(), {"target": self.target_name}
 
     def step(self, action):
@@ -156,7 +156,7 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
             mujoco.mj_forward(self.model, self.data)
         else:
             step = self._recognizer.push(self.data.site_xpos[self._sites])
-            self._pb, self._conf = step.pb, step.confidence
+            self._pb, self._conf, self._emotion = step.pb, step.confidence, step.emotion
             if self.data.xpos[self._pelvis, 2] < self.fall_height_ratio * self._start_height:
                 terminated, reason = True, "fell"
         w = self.weights
@@ -170,5 +170,5 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         if terminated:
             rewards = {k: 0.0 for k in rewards}
         info = {**rewards, "action_fixed": fixed, "pb": self._pb.copy(), "pb_distance": dist,
-                "recognised": self.net.classify(self._pb[None])[0][0], "termination_reason": reason}
+                "recognised": self._emotion, "termination_reason": reason}
         return self._obs(), float(sum(rewards.values())), terminated, False, info

@@ -9,7 +9,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from retarget.pipeline import finite_difference_qvel
+from emosim.humanoid import finite_difference_qvel
 
 from emosim.constants import EMOTIONS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS, JOINT_INDEX
 from emosim.envs.base import PelvisCameraRenderer, fix_action

@@ -95,6 +95,7 @@ def evaluate_arrays(
     """
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     kin = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, config=TrackConfig(mode="kinematic"))
+    qvel_ref = kin.qvel  # the reference velocities (given or differenced once), for every mode below
     report: dict[str, Any] = {
         "name": name,
         "frames": int(qpos_ref.shape[0]),

@@ -221,6 +221,21 @@ class Encoder:
         clip = self._check_clip(clip)
         return (raw_features(clip.positions, clip.fps, self.root) - self.mean) / self.std
 
+    def encode_streamed(self, first: np.ndarray, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
+        """Normalised feature (D,) of frame `prev` of a stream, given the frame after it.
+
+        Args:
+            first, prev, cur: (J, 3) positions in this encoder's view and rate: the
+                stream's first frame (the origin of "offset" root features), the
+                frame to encode, and the next one (its velocity).
+        Equals row t of `encode` on the whole stream.
+        """
+        if self.root == "offset":
+            f = raw_features(np.stack([first, prev]), self.fps, "offset")[1]
+        else:
+            f = raw_features(np.stack([prev, cur]), self.fps)[0]
+        return (f - self.mean) / self.std
+
     def decode(self, features: np.ndarray, start: tuple[float, float, float] = (0.0, 0.0, 0.0), **labels) -> Clip:
         """A Clip from normalised features (T, D); `labels` go to the Clip (emotion=..., behaviour=...)."""
         f = np.asarray(features, dtype=np.float64)

@@ -17,15 +17,10 @@ import torch
 from emosim.constants import BONES, NUM_JOINTS, UPPER_BODY_BONES
 from emosim.data.clip import Clip
 from emosim.errors import ConfigError, ShapeError
+from emosim.model.rnnpb import rho_from_pb
 from emosim.model.trained import TrainedRNNPB
 
 __all__ = ["generate", "generate_features", "pb_targets", "rho_from_pb", "enforce_bone_lengths", "start_features"]
-
-
-def rho_from_pb(pb: np.ndarray) -> np.ndarray:
-    """Internal value rho = logit(PB), PB clipped into (0, 1)."""
-    p = np.clip(np.asarray(pb, dtype=np.float64), 1e-6, 1 - 1e-6)
-    return np.log(p / (1 - p))
 
 
 def enforce_bone_lengths(positions: np.ndarray, lengths_m: np.ndarray) -> np.ndarray:

@@ -28,8 +28,7 @@ import torch
 from emosim.data.clip import Clip
 from emosim.errors import DataError, ShapeError
 from emosim.model.config import RecognitionConfig
-from emosim.model.encoding import raw_features
-from emosim.model.rnnpb import SinglePBGradient, pb_from_rho
+from emosim.model.rnnpb import SinglePBGradient, pb_from_rho, rho_from_pb
 from emosim.model.train import prepare_batch
 from emosim.model.trained import TrainedRNNPB
 
@@ -147,9 +146,7 @@ def recognize(model: TrainedRNNPB, clips: Sequence[Clip], config: RecognitionCon
     if cfg.init == "best":
         rho = _best_start(model, xw, mw, cfg)
     else:
-        names, c = model.centroids()
-        mid = np.clip(model.pb.mean(0), 1e-6, 1 - 1e-6)
-        rho = torch.from_numpy(np.log(mid / (1 - mid))).reshape(1, -1).repeat(B, 1)
+        rho = torch.from_numpy(rho_from_pb(model.pb.mean(0))).reshape(1, -1).repeat(B, 1)
     rho = rho.to(torch.float64)
     quiet = torch.zeros(B, dtype=torch.long)
     done = torch.zeros(B, dtype=torch.bool)
@@ -227,10 +224,10 @@ class StreamingRecognizer:
         self.config = cfg = config or model.preset.recognition
         self.loss = model.preset.train.loss
         if rho0 is None:
-            mid = np.clip(model.pb.mean(0), 1e-6, 1 - 1e-6)
-            rho0 = np.log(mid / (1 - mid))
+            rho0 = rho_from_pb(model.pb.mean(0))
         self._positions: collections.deque = collections.deque(maxlen=2)
         self._first: np.ndarray | None = None  # stream start: the origin of "offset" root features
+        self._centroids = model.centroids()  # fixed while streaming
         self._features: collections.deque = collections.deque(maxlen=cfg.stream_window)
         self._frame = -1
         self._grad = SinglePBGradient(model.net, cfg.alpha, self.loss)
@@ -253,14 +250,8 @@ class StreamingRecognizer:
         self._positions.append(pos)
         if self._first is None:
             self._first = pos
-        if len(self._positions) == 2:
-            # The feature of the previous frame needs this frame (its velocity);
-            # offsets are taken from the first frame of the stream.
-            if enc.root == "offset":
-                f = raw_features(np.stack([self._first, self._positions[0]]), enc.fps, "offset")[1]
-            else:
-                f = raw_features(np.stack(self._positions), enc.fps)[0]
-            self._features.append((f - enc.mean) / enc.std)
+        if len(self._positions) == 2:  # the previous frame's feature needs this frame
+            self._features.append(enc.encode_streamed(self._first, *self._positions))
         if len(self._features) >= 3:
             x = np.stack(self._features)
             h = self.config.horizon if 0 < self.config.horizon < len(x) - 1 else len(x) - 1
@@ -269,7 +260,7 @@ class StreamingRecognizer:
                 self._rho = self._rho - self.config.gamma * drho  # rho += gamma * sum_t delta
         pb = 1.0 / (1.0 + np.exp(-self._rho))
         self.trajectory.append(pb)
-        labels, dist, conf = self.model.classify(pb[None])
+        labels, dist, conf = self.model.classify(pb[None], self._centroids)
         return StreamStep(frame=self._frame, pb=pb, emotion=labels[0], confidence=float(conf[0]), distances=dist[0])
 
     def run(self, clip: Clip) -> list[StreamStep]:

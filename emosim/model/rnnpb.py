@@ -35,7 +35,7 @@ import torch
 
 from emosim.errors import ModelError, ShapeError
 
-__all__ = ["RNNPB", "SinglePBGradient", "Trace", "PARAM_NAMES", "pb_from_rho"]
+__all__ = ["RNNPB", "SinglePBGradient", "Trace", "PARAM_NAMES", "pb_from_rho", "rho_from_pb"]
 
 PARAM_NAMES: tuple[str, ...] = ("W_in", "W_pb", "W_hh", "b", "W_out", "c")
 
@@ -256,6 +256,12 @@ def _closed_loop_inputs(x: np.ndarray, Y: np.ndarray, alpha: float, U: np.ndarra
     U[0] = x[0]
     np.multiply(x[1:U.shape[0]], 1.0 - alpha, out=U[1:])
     U[1:] += alpha * Y[:-1]
+
+
+def rho_from_pb(pb: np.ndarray) -> np.ndarray:
+    """Internal value rho = logit(PB) (numpy, float64), PB clipped into (0, 1): the inverse of `pb_from_rho`."""
+    p = np.clip(np.asarray(pb, dtype=np.float64), 1e-6, 1 - 1e-6)
+    return np.log(p / (1 - p))
 
 
 def pb_from_rho(rho: torch.Tensor) -> torch.Tensor:

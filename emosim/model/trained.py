@@ -13,7 +13,7 @@ import torch
 from emosim.constants import LABELS
 from emosim.model.config import Preset
 from emosim.model.encoding import Encoder
-from emosim.model.rnnpb import RNNPB, pb_from_rho
+from emosim.model.rnnpb import RNNPB, pb_from_rho, rho_from_pb
 from emosim.errors import ModelError
 
 __all__ = ["TrainedRNNPB", "torch_dtype"]
@@ -74,18 +74,19 @@ class TrainedRNNPB:
     def centroid_rho(self) -> tuple[list[str], torch.Tensor]:
         """Per-emotion centroids expressed as rho (logit of the PB centroid)."""
         names, c = self.centroids()
-        c = np.clip(c, 1e-6, 1 - 1e-6)
-        return names, torch.from_numpy(np.log(c / (1 - c)))
+        return names, torch.from_numpy(rho_from_pb(c))
 
-    def classify(self, pb: np.ndarray) -> tuple[list[str], np.ndarray, np.ndarray]:
+    def classify(self, pb: np.ndarray, centroids: tuple[list[str], np.ndarray] | None = None
+                 ) -> tuple[list[str], np.ndarray, np.ndarray]:
         """Nearest per-emotion centroid of PBs (M, P).
 
         Returns:
             (labels, distances (M, E) to each centroid, confidence (M,)). The
             confidence is 1 - d_nearest / d_second: 0 when two centroids are
-            equally near, 1 on a centroid.
+            equally near, 1 on a centroid. `centroids`: `self.centroids()`
+            computed once by a caller that classifies often (streaming).
         """
-        names, c = self.centroids()
+        names, c = centroids if centroids is not None else self.centroids()
         pb = np.atleast_2d(np.asarray(pb, dtype=np.float64))
         d = np.linalg.norm(pb[:, None] - c[None], axis=-1)
         order = np.argsort(d, axis=1)

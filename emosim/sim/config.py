@@ -26,7 +26,6 @@ class TrackConfig:
         assist_freq_hz: natural frequency of the root PD in `assist` (gains scale with body mass and inertia).
         assist_damping_ratio: damping ratio of that PD.
         initial_state: "reference" (reference state initialisation: pose and velocity of frame 0).
-        check_every: frames between NaN / warning checks.
     """
 
     mode: str = "pd"
@@ -36,7 +35,6 @@ class TrackConfig:
     assist_freq_hz: float = 3.0
     assist_damping_ratio: float = 1.0
     initial_state: str = "reference"
-    check_every: int = 1
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -49,5 +47,3 @@ class TrackConfig:
             raise ConfigError("assist_freq_hz must be > 0 and assist_damping_ratio >= 0")
         if self.initial_state != "reference":
             raise ConfigError(f"initial_state {self.initial_state!r}: expected 'reference'")
-        if self.check_every < 1:
-            raise ConfigError(f"check_every {self.check_every}: expected >= 1")

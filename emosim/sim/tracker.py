@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS, NUM_JOINTS
-from retarget.pipeline import finite_difference_qvel
+from emosim.humanoid import finite_difference_qvel
 
 from emosim.errors import ShapeError, SimulationError
 from emosim.sim.config import TrackConfig
