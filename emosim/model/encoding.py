@@ -16,9 +16,11 @@ With `root="offset"` (standing: one stays in place) the last three raw
 features are instead the root's horizontal offset from frame 0, in the
 heading frame of frame 0, and the heading change since frame 0: bounded, so
 a generated stand cannot wander off by integrating small velocity errors
-(synthetic Case 1 stands, seeds 0-4: PB midpoints between their parents on
->= 2 of 3 features 30/50 with offsets vs 23/50 with velocities, whose midpoint
-stands drifted up to 0.07 m/s, 35 cm in 5 s).
+(synthetic Case 1 stands generated from PB midpoints drifted up to 0.07 m/s,
+35 cm in 5 s, with velocities; at most 0.02 m/s with offsets). It does not
+make the midpoints interpolate better: between their parents on >= 2 of 3
+features for 47 of 100 midpoints over seeds 0-9 with offsets, 56 of 100 with
+velocities.
 
 The root is the pelvis for the full view and the torso (T8) for the 9-joint
 upper view. Because the global position and heading are not in the features,

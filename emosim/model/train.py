@@ -259,7 +259,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
             pb_in = pb_in.clamp(1e-4, 1 - 1e-4)
             rho_in = torch.log(pb_in / (1 - pb_in))
         if tc.input_noise > 0:
-            xin = x + tc.input_noise * torch.randn(x.shape, generator=noise_gen, dtype=torch.float64).to(dtype)
+            # drawn in the model's dtype: a float64 draw cast down took a third of a float32 epoch
+            xin = torch.randn(x.shape, generator=noise_gen, dtype=dtype).mul_(tc.input_noise).add_(x)
             cost, grads, drho, _ = net.loss_and_grads(xin, rho_in.to(dtype), alpha, loss=tc.loss,
                                                       mask=mask, target=x[1:])
         else:
