@@ -25,6 +25,9 @@ __all__ = [
     "UPPER_BODY_INDICES",
     "UPPER_BODY_PARENTS",
     "UPPER_BODY_BONES",
+    "ROOT_JOINT",
+    "view_index",
+    "swap_side",
     "FOOT_JOINTS",
     "FOOT_INDICES",
     "EMOTIONS",
@@ -80,6 +83,33 @@ UPPER_BODY_PARENTS: tuple[int, ...] = (1, 2, -1, 1, 3, 4, 1, 6, 7)
 UPPER_BODY_BONES: tuple[tuple[int, int], ...] = tuple(
     (p, c) for c, p in enumerate(UPPER_BODY_PARENTS) if p >= 0
 )
+
+#: The root of each view: the pelvis of the 26-joint skeleton, the torso (T8) of the upper body.
+ROOT_JOINT: dict[str, str] = {"full": "Pelvis", "upper": "T8"}
+
+
+def view_index(view: str, name: str) -> int:
+    """Index of joint `name` in a view's joint order ("full": 26 joints, "upper": the 9-joint upper body)."""
+    try:
+        return JOINT_INDEX[name] if view == "full" else UPPER_BODY_JOINTS.index(name)
+    except (KeyError, ValueError):
+        raise KeyError(f"joint {name!r} is not in the {view!r} view") from None
+
+
+def swap_side(name: str, right: str = "Right", left: str = "Left") -> str:
+    """The other side's name: the first `right` in `name` becomes `left`, or the first `left` becomes `right`.
+
+    Names without either come back unchanged. The defaults fit the joint names
+    ("RightHand" <-> "LeftHand"); Kinect columns use ("RIGHT_", "LEFT_"), the
+    humanoid's MuJoCo elements ("right_", "left_").
+    """
+    i, j = name.find(right), name.find(left)
+    if i < 0 and j < 0:
+        return name
+    if j < 0 or 0 <= i < j:
+        return name[:i] + left + name[i + len(right):]
+    return name[:j] + right + name[j + len(left):]
+
 
 FOOT_JOINTS: tuple[str, ...] = ("RightFoot", "RightToe", "LeftFoot", "LeftToe")
 FOOT_INDICES: tuple[int, ...] = tuple(JOINT_INDEX[n] for n in FOOT_JOINTS)

@@ -23,15 +23,18 @@ from emosim.constants import (
     HUMANOID_XML,
     JOINT_NAMES,
     NUM_JOINTS,
+    swap_side,
 )
 from emosim.data.skeleton import bone_lengths, check_positions
 from emosim.errors import ConfigError, RetargetError
 
-__all__ = ["finite_difference_qvel", 
+__all__ = [
+    "finite_difference_qvel",
     "model_path",
     "load_spec",
     "load_model",
     "model_bone_lengths",
+    "neutral_keypoints",
     "bone_scales_from_positions",
     "scaled_spec",
     "scaled_model",
@@ -89,12 +92,16 @@ def hinge_qpos_indices(model: mujoco.MjModel) -> np.ndarray:
     return np.array([model.jnt_qposadr[model.joint(n).id] for n in HUMANOID_JOINTS])
 
 
-def model_bone_lengths(model: mujoco.MjModel) -> np.ndarray:
-    """(B,) lengths (m) of the skeleton bones (BONES order) between keypoint sites at qpos0."""
+def neutral_keypoints(model: mujoco.MjModel) -> np.ndarray:
+    """(26, 3) world positions (m) of the keypoint sites, in JOINT_NAMES order, at qpos0."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    pos = data.site_xpos[keypoint_site_ids(model)][None]
-    return bone_lengths(pos)[0]
+    return data.site_xpos[keypoint_site_ids(model)].copy()
+
+
+def model_bone_lengths(model: mujoco.MjModel) -> np.ndarray:
+    """(B,) lengths (m) of the skeleton bones (BONES order) between keypoint sites at qpos0."""
+    return bone_lengths(neutral_keypoints(model)[None])[0]
 
 
 def bone_scales_from_positions(
@@ -118,7 +125,7 @@ def bone_scales_from_positions(
         index = {(JOINT_NAMES[p], JOINT_NAMES[c]): k for k, (p, c) in enumerate(BONES)}
         mirrored = ratios.copy()
         for (p, c), k in index.items():
-            other = (_mirror(p), _mirror(c))
+            other = (swap_side(p), swap_side(c))
             if other != (p, c) and other in index:
                 mirrored[k] = 0.5 * (ratios[k] + ratios[index[other]])
         ratios = mirrored
@@ -137,14 +144,6 @@ def bone_scales_from_positions(
             f"{MIN_SINGLE_BONE_SCALE}..{MAX_SINGLE_BONE_SCALE}x (a joint of the clip is misplaced)"
         )
     return ratios
-
-
-def _mirror(name: str) -> str:
-    if name.startswith("Right"):
-        return "Left" + name[5:]
-    if name.startswith("Left"):
-        return "Right" + name[4:]
-    return name
 
 
 def scaled_spec(bone_scales: np.ndarray, path: str | Path | None = None) -> mujoco.MjSpec:
@@ -180,10 +179,7 @@ def scaled_spec(bone_scales: np.ndarray, path: str | Path | None = None) -> mujo
         s = float(np.exp(np.mean(np.log(own))))
         _scale_body_contents(body, s, keep_sites=set(HUMANOID_KEYPOINT_SITES))
     # Stand the scaled model on the floor: lowest keypoint (the toes) at z = 0.
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    lowest = float(data.site_xpos[keypoint_site_ids(model)][:, 2].min())
+    lowest = float(neutral_keypoints(spec.compile())[:, 2].min())
     root = spec.body(HUMANOID_ROOT_BODY)
     root.pos = np.array(root.pos) - np.array([0.0, 0.0, lowest])
     return spec

@@ -7,7 +7,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from emosim.constants import BONES, FOOT_INDICES, JOINT_NAMES, UPPER_BODY_BONES, UPPER_BODY_JOINTS
+from emosim.constants import BONES, FOOT_INDICES, JOINT_NAMES, UPPER_BODY_BONES, UPPER_BODY_JOINTS, swap_side
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_lengths
 from emosim.errors import RetargetError
@@ -15,8 +15,8 @@ from emosim.humanoid import (
     MAX_SINGLE_BONE_SCALE,
     MIN_SINGLE_BONE_SCALE,
     bone_scales_from_positions,
-    keypoint_site_ids,
     load_model,
+    neutral_keypoints,
     scaled_model,
 )
 
@@ -52,9 +52,7 @@ def upper_bone_scales(positions_world_m: np.ndarray, model: mujoco.MjModel) -> n
 
     The 9-joint view's T8->UpperArm spans the model's T8->Shoulder->UpperArm, which both take its scale.
     """
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    kp = data.site_xpos[keypoint_site_ids(model)]
+    kp = neutral_keypoints(model)
     upper_idx = [JOINT_NAMES.index(n) for n in UPPER_BODY_JOINTS]
     model_upper = bone_lengths(kp[upper_idx][None])[0]
     ratios = np.median(bone_lengths(positions_world_m), axis=0) / model_upper
@@ -62,8 +60,7 @@ def upper_bone_scales(positions_world_m: np.ndarray, model: mujoco.MjModel) -> n
     by_child = {UPPER_BODY_JOINTS[c]: r for (p, c), r in zip(UPPER_BODY_BONES, ratios)}
     sym = {}
     for name, r in by_child.items():
-        mirror = name.replace("Right", "#").replace("Left", "Right").replace("#", "Left")
-        sym[name] = 0.5 * (r + by_child.get(mirror, r))
+        sym[name] = 0.5 * (r + by_child.get(swap_side(name), r))
     mean = float(np.exp(np.mean(np.log(ratios))))
     scales = np.full(len(BONES), mean)
     for k, (p, c) in enumerate(BONES):
@@ -96,8 +93,6 @@ def calibrate(clip: Clip, mode: str = "model", model: mujoco.MjModel | None = No
     if clip.view == "full":
         ground = ground_height_m(clip, ground_percentile)
     else:
-        data = mujoco.MjData(fitted)
-        mujoco.mj_kinematics(fitted, data)
-        t8_model = data.site_xpos[keypoint_site_ids(fitted)[JOINT_NAMES.index("T8")], 2]
+        t8_model = neutral_keypoints(fitted)[JOINT_NAMES.index("T8"), 2]
         ground = float(np.median(clip.positions[:, UPPER_BODY_JOINTS.index("T8"), 2]) - t8_model)
     return Calibration(bone_scales=scales, ground_z_m=ground, model=fitted)

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_JOINTS, HUMANOID_KEYPOINT_SITES, JOINT_INDEX
+from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_JOINTS, HUMANOID_KEYPOINT_SITES, JOINT_INDEX, swap_side
 from emosim.errors import RetargetError
 from retarget.config import RetargetConfig
 from retarget.fk import TorchKinematics, axis_angle_to_matrix, matrix_to_quat
@@ -128,10 +128,9 @@ SOLE_PLANE_ELEMENTS: frozenset[str] = frozenset(
 
 
 def _mirror_name(name: str) -> str | None:
-    for a, b in (("right_", "left_"), ("left_", "right_")):
-        if a in name:
-            return name.replace(a, b)
-    return None
+    """The other side's element name, or None for a midline element."""
+    twin = swap_side(name, "right_", "left_")
+    return None if twin == name else twin
 
 
 def offset_parameterisation(model: mujoco.MjModel, point_sites: list[int]

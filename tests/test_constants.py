@@ -41,3 +41,26 @@ def test_upper_body_parents_are_consistent_with_full_tree():
 def test_joint_index_error_lists_valid_names():
     with pytest.raises(KeyError, match="expected one of Pelvis"):
         C.joint_index("Hips")
+
+
+def test_view_index_maps_names_into_each_view():
+    from emosim.constants import JOINT_INDEX, ROOT_JOINT, UPPER_BODY_INDICES, UPPER_BODY_JOINTS, view_index
+
+    for name in UPPER_BODY_JOINTS:
+        assert UPPER_BODY_INDICES[view_index("upper", name)] == JOINT_INDEX[name] == view_index("full", name)
+    assert view_index("upper", ROOT_JOINT["upper"]) == 2 and view_index("full", ROOT_JOINT["full"]) == JOINT_INDEX["Pelvis"]
+    with pytest.raises(KeyError, match="'Pelvis' is not in the 'upper' view"):
+        view_index("upper", "Pelvis")
+
+
+def test_swap_side_in_each_naming_convention():
+    from emosim.constants import JOINT_NAMES, swap_side
+
+    assert swap_side("RightHand") == "LeftHand" and swap_side("LeftToe") == "RightToe"
+    assert swap_side("RIGHT_ELBOW", "RIGHT_", "LEFT_") == "LEFT_ELBOW"
+    assert swap_side("left_hip_x", "right_", "left_") == "right_hip_x"
+    assert swap_side("Pelvis") == "Pelvis" and swap_side("TORSO", "RIGHT_", "LEFT_") == "TORSO"
+    # every sided joint has its twin in the skeleton, and swapping twice is the identity
+    for name in JOINT_NAMES:
+        assert swap_side(name) in JOINT_NAMES and swap_side(swap_side(name)) == name
+    assert sum(swap_side(n) != n for n in JOINT_NAMES) == 18  # 9 per side; 8 on the midline

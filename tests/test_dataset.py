@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from emosim.data import Clip
-from emosim.data.dataset import SUMMARY_COLUMNS, SUPPORTED_SUFFIXES, Dataset
+from emosim.data.dataset import SUMMARY_COLUMNS, Dataset
 from emosim.data.kinect import write_kinect_csv
 from emosim.data.mvnx import write_mvnx
 from emosim.errors import DataError
@@ -140,12 +140,6 @@ def test_from_dir_errors(tmp_path):
     (tmp_path / "broken.npz").write_bytes(b"not a zip")
     with pytest.raises(DataError, match="broken.npz"):
         Dataset.from_dir(tmp_path)
-
-
-def test_supported_suffixes_match_the_loaders():
-    from emosim.data.loaders import SUFFIXES
-
-    assert set(SUPPORTED_SUFFIXES) == set(SUFFIXES)
 
 
 def test_summary_rows(ds):

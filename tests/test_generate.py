@@ -92,6 +92,9 @@ def test_case1_walks_stay_on_their_attractor():
         assert r["finite"], name
         ref = r["training"]["speed_mps"]
         assert abs(r["generated"]["speed_mps"] - ref) < 0.35 * ref, (name, r)
+        # a walk is a limit cycle: its limbs still move in the tenth second (measured 0.83-1.01 of training)
+        assert len(r["motion_energy_mps"]["generated_by_second"]) == 10
+        assert r["energy_last_second_ratio"] > 0.5, (name, r["motion_energy_mps"])
     mids = midpoint_report(model, 5.0, out_fps=120.0)
     # Goal: all 10; with the `fast` preset measured 7-9 of 10 over seeds 0-4; guard against regressions.
     assert sum(m["n_between"] >= 2 for m in mids.values()) >= 6

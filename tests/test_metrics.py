@@ -15,6 +15,7 @@ from emosim.data.metrics import (
     head_pitch_deg,
     inspect,
     mean_speed_mps,
+    motion_energy_mps,
 )
 from tests.test_clip import _standing_pose
 
@@ -36,6 +37,21 @@ def test_sway_is_not_counted_as_travel():
     pos = np.repeat(_standing_pose()[None], len(t), axis=0)
     pos[:, :, 1] += 0.03 * np.sin(2 * np.pi * 1.0 * t)[:, None]  # 3 cm sideways sway at 1 Hz
     assert mean_speed_mps(_clip(pos, fps=120)) < 0.02
+
+
+def test_motion_energy_counts_limbs_not_travel():
+    """One hand oscillating at A sin(2 pi f t) moves at mean speed 4 A f; a frozen pose carried along moves 0."""
+    t = np.arange(1201) / 120.0
+    travel = (1.3 * t)[:, None, None] * np.array([1.0, 0, 0])
+    pos = _standing_pose()[None] + travel
+    assert motion_energy_mps(_clip(pos, fps=120)) == pytest.approx(0.0, abs=1e-9)
+    pos = pos.copy()
+    pos[:, J["RightHand"], 0] += 0.1 * np.sin(2 * np.pi * 0.5 * t)
+    expected = 4 * 0.1 * 0.5 / C.NUM_JOINTS
+    assert motion_energy_mps(_clip(pos, fps=120)) == pytest.approx(expected, rel=1e-3)
+    frozen = pos.copy()
+    frozen[600:] = frozen[600] + travel[600:] - travel[600]  # the hand stops half way
+    assert motion_energy_mps(_clip(frozen[600:], fps=120)) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_planted_foot_does_not_skate_and_sliding_foot_does():

@@ -39,6 +39,9 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     assert len(walk["midpoints"]) == 10 and len(walk["closed_loop"]) == 5
     assert all(m["n_between"] in (0, 1, 2, 3) for m in walk["midpoints"].values())
     assert len(list((tmp_path / "generated").glob("walk_*.npz"))) == 15
+    long = walk["closed_loop_long"]
+    assert all(len(r["motion_energy_mps"]["generated_by_second"]) == 2 for r in long.values())
+    assert walk["still_by_end_of_long"] == [n for n, r in long.items() if r["energy_last_second_ratio"] < 0.2]
 
 
 def test_distance_heatmap_is_written_atomically(tmp_path):

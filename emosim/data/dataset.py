@@ -9,12 +9,13 @@ from typing import Any
 
 from emosim.constants import BEHAVIOURS, LABELS, VIEWS
 from emosim.data.clip import Clip, check_label
+from emosim.data.loaders import SUFFIXES, load_clip
 from emosim.errors import DataError
 
 __all__ = ["Dataset", "SUPPORTED_SUFFIXES", "SUMMARY_COLUMNS"]
 
-#: File suffixes `Dataset.from_dir` loads (through `emosim.data.loaders.load_clip`).
-SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".mvnx", ".csv")
+#: File suffixes `Dataset.from_dir` loads: those `emosim.data.loaders.load_clip` reads.
+SUPPORTED_SUFFIXES: tuple[str, ...] = SUFFIXES
 #: Columns of the rows `Dataset.summary` returns.
 SUMMARY_COLUMNS: tuple[str, ...] = ("emotion", "behaviour", "subject", "take", "frames", "fps")
 
@@ -68,14 +69,12 @@ def _labels_from_name(stem: str) -> dict[str, Any]:
 
 
 def _load_one(path: Path, rig: Any) -> Clip:
-    """One file through emosim.data.loaders.load_clip (imported late: it imports every format).
+    """One file through emosim.data.loaders.load_clip.
 
     MVNX and CSV files carry no emotion / behaviour / take, so a file named
     like `Clip.name` (subject_emotion_behaviour_take, as `save` and the
     writers' callers use) gets them from its name.
     """
-    from emosim.data.loaders import load_clip
-
     suffix = path.suffix.lower()
     clip = load_clip(path, rig=rig) if suffix == ".bvh" else load_clip(path)
     if suffix in (".mvnx", ".csv"):

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emosim.constants import JOINT_INDEX, KINECT_FPS, UPPER_BODY_JOINTS
+from emosim.constants import JOINT_INDEX, KINECT_FPS, UPPER_BODY_JOINTS, swap_side
 from emosim.data.clip import Clip
 from emosim.data.skeleton import check_positions
 from emosim.errors import DataError, ParseError
@@ -93,11 +93,7 @@ _CAM_TO_WORLD = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 def _swap_side(name: str) -> str:
-    if name.startswith("LEFT_"):
-        return "RIGHT_" + name[5:]
-    if name.startswith("RIGHT_"):
-        return "LEFT_" + name[6:]
-    return name
+    return swap_side(name, "RIGHT_", "LEFT_")
 
 
 def camera_to_world_m(points_camera_mm: np.ndarray) -> np.ndarray:

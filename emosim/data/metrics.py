@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from emosim.constants import JOINT_INDEX, NUM_JOINTS
+from emosim.constants import JOINT_INDEX, NUM_JOINTS, ROOT_JOINT, view_index
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_length_cv, heading_vectors
 from emosim.errors import DataError
@@ -23,6 +23,7 @@ __all__ = [
     "arm_swing_m",
     "head_pitch_deg",
     "trunk_pitch_deg",
+    "motion_energy_mps",
     "emotion_features",
     "inspect",
 ]
@@ -36,9 +37,13 @@ def _require_full(clip: Clip, what: str) -> None:
         raise DataError(f"{what} needs the 26-joint view; clip {clip.source or clip.name} has {clip.positions.shape[1]} joints")
 
 
+def _root(clip: Clip) -> int:
+    return view_index(clip.view, ROOT_JOINT[clip.view])
+
+
 def root_velocity(clip: Clip) -> np.ndarray:
     """Horizontal pelvis (or torso) velocity (T, 2) in m/s, central differences."""
-    root = clip.positions[:, _J["Pelvis"] if clip.view == "full" else 2, :2]
+    root = clip.positions[:, _root(clip), :2]
     if clip.n_frames < 2:
         return np.zeros((clip.n_frames, 2))
     return np.gradient(root, 1.0 / clip.fps, axis=0)
@@ -48,7 +53,7 @@ def mean_speed_mps(clip: Clip) -> float:
     """Mean horizontal root speed: net path length over duration, m/s."""
     if clip.n_frames < 2:
         return 0.0
-    root = clip.positions[:, _J["Pelvis"] if clip.view == "full" else 2, :2]
+    root = clip.positions[:, _root(clip), :2]
     # Path over a smoothed root: the pelvis sways sideways each step, which is not travel.
     win = max(1, int(round(clip.fps)))  # 1 s: about one stride, cancels the sway
     if clip.n_frames > 2 * win:
@@ -114,10 +119,8 @@ def _heading_frame(clip: Clip) -> np.ndarray:
 def arm_swing_m(clip: Clip) -> float:
     """Arm swing: mean over both hands of the 5-95% range of the hand's forward offset from the torso (m)."""
     pos = clip.positions
-    if clip.view == "full":
-        hands, torso = (_J["RightHand"], _J["LeftHand"]), _J["T8"]
-    else:
-        hands, torso = (5, 8), 2
+    hands = (view_index(clip.view, "RightHand"), view_index(clip.view, "LeftHand"))
+    torso = view_index(clip.view, "T8")
     fwd = _heading_frame(clip)
     ranges = []
     for h in hands:
@@ -138,18 +141,28 @@ def _pitch_deg(clip: Clip, lower: np.ndarray, upper: np.ndarray) -> float:
 
 def head_pitch_deg(clip: Clip) -> float:
     """Head pitch: mean forward tilt of Neck->HeadTop (Neck->Head for the upper view), degrees, + = head down."""
-    pos = clip.positions
-    if clip.view == "full":
-        return _pitch_deg(clip, pos[:, _J["Neck"]], pos[:, _J["HeadTop"]])
-    return _pitch_deg(clip, pos[:, 1], pos[:, 0])
+    top = view_index(clip.view, "HeadTop" if clip.view == "full" else "Head")
+    return _pitch_deg(clip, clip.positions[:, view_index(clip.view, "Neck")], clip.positions[:, top])
 
 
 def trunk_pitch_deg(clip: Clip) -> float:
     """Trunk pitch: mean forward lean of Pelvis->Neck (T8->Neck for the upper view), degrees, + = flexed."""
-    pos = clip.positions
-    if clip.view == "full":
-        return _pitch_deg(clip, pos[:, _J["Pelvis"]], pos[:, _J["Neck"]])
-    return _pitch_deg(clip, pos[:, 2], pos[:, 1])
+    neck = clip.positions[:, view_index(clip.view, "Neck")]
+    return _pitch_deg(clip, clip.positions[:, _root(clip)], neck)
+
+
+def motion_energy_mps(clip: Clip) -> float:
+    """How much the body moves: mean speed of the joints relative to the root (m/s).
+
+    Zero for a frozen pose however the root travels, so it tells a generated
+    clip that has settled on a still pose (a fixed point of the closed loop)
+    from one that keeps moving.
+    """
+    if clip.n_frames < 2:
+        return 0.0
+    r = _root(clip)
+    rel = clip.positions - clip.positions[:, r:r + 1]
+    return float(np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean() * clip.fps)
 
 
 def emotion_features(clip: Clip) -> dict[str, float]:

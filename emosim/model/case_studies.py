@@ -21,9 +21,9 @@ from typing import Sequence
 
 import numpy as np
 
-from emosim.constants import EMOTIONS, JOINT_INDEX
+from emosim.constants import EMOTIONS, ROOT_JOINT, view_index
 from emosim.data.clip import Clip
-from emosim.data.metrics import emotion_features
+from emosim.data.metrics import emotion_features, motion_energy_mps
 from emosim.io import atomic_path, atomic_write_json, atomic_write_text
 from emosim.model.checkpoint import save_checkpoint
 from emosim.model.config import Preset, get_preset
@@ -40,7 +40,7 @@ MIDPOINT_FEATURES: tuple[str, ...] = ("speed_mps", "head_pitch_deg", "arm_swing_
 
 def _relative_pose(clip: Clip) -> np.ndarray:
     """(T, J, 3) positions minus the root, a phase-sensitive but position-free view."""
-    r = JOINT_INDEX["Pelvis"] if clip.view == "full" else 2
+    r = view_index(clip.view, ROOT_JOINT[clip.view])
     return clip.positions - clip.positions[:, r:r + 1]
 
 
@@ -49,7 +49,11 @@ def closed_loop_report(model: TrainedRNNPB, clips: Sequence[Clip], seconds: floa
 
     Returns per emotion: finite, mean-pose error (m, mean over joints of the
     distance between time-averaged root-relative poses), frame RMSE over the
-    first second (m), and the emotion features of generated vs training clip.
+    first second (m), the emotion features of generated vs training clip, and
+    whether the motion lasts: `motion_energy_mps` (joint speed relative to the
+    root) of the training clip and of each whole second generated, and
+    `energy_last_second_ratio`, the last second's over the training clip's
+    (near 0: the closed loop has settled on a still pose).
     """
     out = {}
     for name, pb in pb_targets(model, "trained"):
@@ -63,9 +67,15 @@ def closed_loop_report(model: TrainedRNNPB, clips: Sequence[Clip], seconds: floa
         n1 = min(len(a), len(b), int(ref_v.fps) + 1)
         rmse_1s = float(np.sqrt(((a[:n1] - b[:n1]) ** 2).sum(-1).mean()))
         fg, fr = emotion_features(gen), emotion_features(ref_v)
+        per_s = int(round(gen.fps))
+        energy = [motion_energy_mps(gen.replace(positions=gen.positions[k * per_s: (k + 1) * per_s + 1]))
+                  for k in range(max(1, (gen.n_frames - 1) // per_s))]
+        e_ref = motion_energy_mps(ref_v)
         out[name] = {"finite": finite, "mean_pose_error_m": mean_pose_err, "rmse_first_second_m": rmse_1s,
                      "generated": {k: fg[k] for k in MIDPOINT_FEATURES},
-                     "training": {k: fr[k] for k in MIDPOINT_FEATURES}}
+                     "training": {k: fr[k] for k in MIDPOINT_FEATURES},
+                     "motion_energy_mps": {"training": e_ref, "generated_by_second": energy},
+                     "energy_last_second_ratio": energy[-1] / max(e_ref, 1e-12)}
     return out
 
 
@@ -215,6 +225,9 @@ def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str
         entry = _summary(model, res)
         entry["closed_loop"] = closed_loop_report(model, clips)
         entry["closed_loop_long"] = closed_loop_report(model, clips, seconds=long_seconds)
+        # emotions whose closed loop settles on a still pose (last second under a fifth of the training motion)
+        entry["still_by_end_of_long"] = [n for n, r in entry["closed_loop_long"].items()
+                                         if r["energy_last_second_ratio"] < 0.2]
         mids = midpoint_report(model, duration_s, out_fps=fps)
         entry["midpoints"] = mids
         entry["midpoint_warmup_s"] = 1.0  # midpoint_report's default: the transient is not measured
@@ -377,7 +390,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
         preset = preset.with_(pb_init=args.pb_init)
     if args.case == "case1":
         rep = case1(args.out, preset, progress=True)
-        summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2")}
+        summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
+                                         "still_by_end_of_long")}
                    for b, e in rep["behaviours"].items()}
     elif args.case == "case2":
         rep = case2(args.out, preset, progress=True)

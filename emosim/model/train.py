@@ -150,6 +150,14 @@ def feature_rho(feats: Sequence[np.ndarray], groups: torch.Tensor, pb_size: int,
     return torch.from_numpy(radius * z / max(scale, 1e-12))
 
 
+def _adam_step(g: torch.Tensor, m: torch.Tensor, v: torch.Tensor, step: int, lr: float,
+               b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> torch.Tensor:
+    """Adam: update the moments m, v in place with gradient g; return the step to subtract."""
+    m.mul_(b1).add_(g, alpha=1 - b1)
+    v.mul_(b2).addcmul_(g, g, value=1 - b2)
+    return lr * (m / (1 - b1 ** step)) / ((v / (1 - b2 ** step)).sqrt() + eps)
+
+
 def _repel_grad(rho: torch.Tensor, weight: float) -> torch.Tensor:
     """d/drho of weight * sum_{i<j} 1 / (|pb_i - pb_j|^2 + 1e-4), pb = sigmoid(rho) (the spread prior)."""
     pb = torch.sigmoid(rho)
@@ -248,7 +256,6 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         it = bar(it, desc=f"train {model.behaviour or ''} {encoder.view}", total=n_epochs, unit="epoch")
     t0 = time.perf_counter()
     cost = float("nan")
-    b1, b2, eps = 0.9, 0.999, 1e-8
     noise_gen = torch.Generator().manual_seed(int(tc.seed) + 104729 + state.epoch)
     pb_gen = torch.Generator().manual_seed(int(tc.seed) + 15485863 + state.epoch)
     for epoch in it:
@@ -286,15 +293,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
                 params[k] -= state.eta[k] * g
                 state.prev_grad[k] = g.clone()
         else:
-            step = state.epoch + 1
             for k in PARAM_NAMES:
-                g = grads[k]
-                m, v = state.adam_m[k], state.adam_v[k]
-                m.mul_(b1).add_(g, alpha=1 - b1)
-                v.mul_(b2).addcmul_(g, g, value=1 - b2)
-                mh = m / (1 - b1 ** step)
-                vh = v / (1 - b2 ** step)
-                params[k] -= tc.adam_lr * mh / (vh.sqrt() + eps)
+                params[k] -= _adam_step(grads[k], state.adam_m[k], state.adam_v[k], state.epoch + 1, tc.adam_lr)
         # ---- PB (self-organising; delta = -dC/drho summed over the sequence)
         g_rho = torch.zeros_like(rho_g).index_add_(0, groups, drho.to(torch.float64))
         if tc.pb_repel > 0 and n_groups > 1:
@@ -304,10 +304,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
             gamma = tc.m_gamma * (delta_sum / steps).abs()
             rho_g += gamma * delta_sum
         else:
-            step = state.epoch + 1
-            state.pb_m.mul_(b1).add_(g_rho, alpha=1 - b1)
-            state.pb_v.mul_(b2).addcmul_(g_rho, g_rho, value=1 - b2)
-            rho_g -= tc.pb_lr * (state.pb_m / (1 - b1 ** step)) / ((state.pb_v / (1 - b2 ** step)).sqrt() + eps)
+            rho_g -= _adam_step(g_rho, state.pb_m, state.pb_v, state.epoch + 1, tc.pb_lr)
         model.rho = rho_g[groups].clone()
         state.epoch += 1
         state.history.append(cost)
