@@ -96,8 +96,9 @@ def test_case1_walks_stay_on_their_attractor():
         assert len(r["motion_energy_mps"]["generated_by_second"]) == 10
         assert r["energy_last_second_ratio"] > 0.5, (name, r["motion_energy_mps"])
     mids = midpoint_report(model, 5.0, out_fps=120.0)
-    # Goal: all 10; with the `fast` preset measured 7-9 of 10 over seeds 0-4; guard against regressions.
-    assert sum(m["n_between"] >= 2 for m in mids.values()) >= 6
+    # Goal: all 10. The `fast` preset (interval prior on) measured 10 of 10 on each of seeds 0-9;
+    # one may flip on another BLAS, so this guards at 9 (without the prior it was 85 of 100).
+    assert sum(m["n_between"] >= 2 for m in mids.values()) >= 9
 
 
 def test_generated_skeletons_are_rigid(model):

@@ -111,14 +111,16 @@ def test_classify_and_distance_table(model):
 
 @pytest.mark.slow
 def test_case2_recognises_unseen_synthetic_takes():
-    """End to end on the project's synthetic Kinect data: train takes 0-1, recognise takes 2-3."""
+    """End to end on the project's synthetic Kinect data: train takes 0-1, recognise takes 2-7."""
     from emosim.data.synth import synth_kinect_clip
 
     torch.set_num_threads(1)
     tr = [synth_kinect_clip(e, "stand", take=k) for e in EMOTIONS for k in (0, 1)]
-    te = [synth_kinect_clip(e, "stand", take=k) for e in EMOTIONS for k in (2, 3)]
+    te = [synth_kinect_clip(e, "stand", take=k) for e in EMOTIONS for k in range(2, 8)]
     model = train(tr, fast(), view="upper").model
     rec = recognize(model, te)
     truth = [c.emotion for c in te]
     assert model.min_centroid_distance() > 0.05  # no PB collapse
-    assert rec.accuracy(truth) >= 0.9  # chance is 0.2; 0.93-1.0 over seeds 0-4 on takes 2-7 (goal >= 0.95)
+    # chance is 0.2; goal >= 0.95, i.e. at most one of the 30 wrong. Measured over seeds 0-9: eight
+    # seeds 1.0, two 0.967; this is seed 0 (1.0)
+    assert rec.accuracy(truth) >= 0.95

@@ -141,3 +141,51 @@ def test_pb_spread_and_noise_options():
     assert not torch.equal(a.rho, train(clips, p.with_(pb_noise=0.0)).model.rho)
     with pytest.raises(ConfigError, match="pb_init"):
         p.with_(pb_init="grid")
+
+
+def test_interval_prior_gradient_matches_finite_differences():
+    """The prior's BPTT through closed-loop rollouts (pseudo-targets) is the gradient of its cost."""
+    from emosim.model.train import interval_prior_grads
+
+    net = RNNPB(6, 7, 2, seed=3, dtype=torch.float64)
+    rng = np.random.default_rng(0)
+    pb = np.array([[0.2, 0.3], [0.8, 0.6], [0.4, 0.9]])
+    x0, mu, sd = rng.normal(size=(3, 6)), rng.normal(size=(3, 6)), rng.uniform(0.5, 1.0, size=(3, 6))
+    tc = fast().train.__class__(interval_prior=2.0, interval_frames=12, interval_skip=3)
+
+    def cost_and_grads():
+        return interval_prior_grads(net, pb, x0, mu, sd, tc, torch.Generator().manual_seed(5))
+
+    cost, grads = cost_and_grads()
+    assert cost > 0 and set(grads) == set(PARAM_NAMES)
+    for name in PARAM_NAMES:
+        w = net.params[name]
+        flat = w.view(-1)
+        for k in np.random.default_rng(1).choice(flat.numel(), size=min(4, flat.numel()), replace=False):
+            old = float(flat[k])
+            flat[k] = old + 1e-6
+            up = cost_and_grads()[0]
+            flat[k] = old - 1e-6
+            down = cost_and_grads()[0]
+            flat[k] = old
+            num = (up - down) / 2e-6
+            assert abs(float(grads[name].reshape(-1)[k]) - num) <= 1e-5 * max(1.0, abs(num)), (name, k)
+    one = interval_prior_grads(net, pb[:1], x0[:1], mu[:1], sd[:1], tc, torch.Generator().manual_seed(5))
+    assert one == (0.0, {})  # one emotion: nothing lies between
+
+
+def test_interval_prior_option():
+    clips = _clips()
+    p = _tiny(fast(), epochs=15, alpha_start=0, alpha_ramp=5)
+    off = train(clips, p.with_(interval_prior=0.0)).model
+    on = train(clips, p.with_(interval_prior=100.0)).model
+    again = train(clips, p.with_(interval_prior=100.0)).model
+    assert torch.equal(on.net.params["W_hh"], again.net.params["W_hh"])  # seeded: same arrays
+    assert not torch.equal(on.net.params["W_hh"], off.net.params["W_hh"])
+    capped = train(clips, p.with_(interval_prior=100.0, interval_cap=1e-9)).model
+    assert torch.allclose(capped.net.params["W_hh"], off.net.params["W_hh"], atol=1e-6)  # the cap bounds it
+    assert paper().train.interval_prior == 0.0  # the paper has no such prior
+    with pytest.raises(ConfigError, match="interval_skip"):
+        p.with_(interval_frames=10, interval_skip=9)
+    with pytest.raises(ConfigError, match="interval_prior"):
+        p.with_(interval_prior=-1.0)

@@ -29,16 +29,43 @@ Case 2 train in seconds to a minute on 2 cores:
   training (`pb_noise`, off here) smooths the PB -> motion map a little
   more (walk midpoints 9, 8, 9, 7, 9 of 10 with 0.05) but makes the net
   less sensitive to the PB and unseen-take recognition fell to 0.77;
+* an interval prior (`interval_prior` 100, `interval_cap` 1; the paper has
+  none): every epoch from `alpha_start` on, each pair of emotions is
+  generated in closed loop at a random point 25-75% of the way between their
+  PBs, and each emotion at its own PB, for 4 s; past the first second, each
+  rollout's per-feature mean and std over time are pulled towards the same
+  blend of the two emotions' training means and stds (an emotion's own, at
+  its own PB). Its gradient reaches the weights, not the PBs, and is scaled
+  down to at most the data gradient's norm (uncapped, the closed-loop BPTT
+  now and then swamped the data term and the fit fell apart). The time mean
+  of the root velocity is the walking speed, the mean pose carries the head
+  pitch and the hands' std is their swing, so this asks that a PB between
+  two emotions moves between them. The point is drawn anew each epoch, so
+  the exact midpoint is one of a continuum of trained points, nothing
+  special. Measured, synthetic data, seeds 0-9, with vs without it:
+  - Case 1 walk midpoints between their parents on >= 2 of 3 features:
+    100/100 vs 85/100.
+  - Each trained PB's generated walk, error of each feature against its
+    training clips in units of that feature's spread across the five
+    emotions: 0.01-0.12 vs 0.02-0.15.
+  - Stand midpoints: 53/100 vs 47/100.
+  - Case 2 unseen-take accuracy: mean 0.993 (eight seeds 1.0, two 0.967)
+    vs 0.963.
+  Training takes about twice as long: a Case 1 walk net 8-9 s instead of
+  4 s, two runs sharing the 2 cores;
 * tried for the Case 1 midpoints and dropped (walk and stand midpoints
   between their parents, seeds 0-3 or 0-4, no better than this preset):
   adding the features' standard deviations over time to the PCA layout,
   PCA of the emotion features (speed, arm swing, head and trunk pitch)
   instead, a ring or a flatter (1-D) layout, a frozen layout, PB radius 1
-  or 2, a PB-linearity prior pulling predictions at PBs between two trained
-  ones towards the blend of theirs (weights 1-50), L2 on W_pb or a smaller
-  W_pb init, input noise 0.15 or 0.5, alpha_max 0.95, PB noise 0.03, one
-  PB per sequence, four training takes or 10 s clips instead of two 5 s
-  takes. What did help walks was where generation starts (see
+  or 2, a PB-linearity prior pulling one-step predictions at PBs between
+  two trained ones towards the blend of theirs (weights 1-50: it constrains
+  teacher-forced steps, not the closed loop), L2 on W_pb or a smaller W_pb
+  init, weight decay 0.1-10, input noise 0.15 or 0.5, alpha_max 0.95 or 1,
+  PB noise 0.03, PB size 4, one PB per sequence, three subjects, four
+  training takes or 10 s clips instead of two 5 s takes, training on 2-3 s
+  windows of 20 s takes, and noise fed into the closed loop when
+  generating. What also helped walks was where generation starts (see
   `generate.start_features`);
 * a spread prior on the emotion PBs (`pb_repel` 0.3: rho also descends
   0.3 sum_{i<j} 1 / |pb_i - pb_j|^2; the weights do not see it), so two
@@ -143,6 +170,18 @@ class TrainConfig:
             radius `pb_init_radius`) or "features" (rho from the first P
             principal components of each group's mean normalised features,
             scaled to radius `pb_init_radius`: similar motions start close).
+        interval_prior: weight of the interval prior (0 = off, the paper):
+            closed-loop rollouts at PBs between two emotions' PBs are pulled
+            towards the blend of the two emotions' feature means and stds, and
+            each emotion's own rollout towards its own (see
+            `emosim.model.train.interval_prior_grads`). From epoch
+            `alpha_start` on; the weights see it, the PBs do not.
+        interval_frames: frames of each prior rollout (at the model rate).
+        interval_skip: leading frames of a rollout left out of its statistics
+            (the transient from the start pose).
+        interval_cap: the prior's gradient norm is at most this times the data
+            gradient's each epoch (0 = no cap): uncapped, closed-loop BPTT
+            through the rollouts now and then swamped the data term.
         seed: seed of the weight init (and of the input noise).
     """
 
@@ -169,6 +208,10 @@ class TrainConfig:
     pb_noise: float = 0.0
     pb_repel: float = 0.0
     pb_init: str = "circle"
+    interval_prior: float = 0.0
+    interval_frames: int = 120
+    interval_skip: int = 30
+    interval_cap: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -182,6 +225,11 @@ class TrainConfig:
             raise ConfigError(f"unknown pb_rule {self.pb_rule!r}; expected paper or adam")
         if self.pb_init not in ("circle", "features"):
             raise ConfigError(f"unknown pb_init {self.pb_init!r}; expected circle or features")
+        if self.interval_prior < 0 or self.interval_cap < 0:
+            raise ConfigError(f"interval_prior={self.interval_prior}, interval_cap={self.interval_cap}: expected values >= 0")
+        if not (0 <= self.interval_skip < self.interval_frames - 2):
+            raise ConfigError(f"interval_skip={self.interval_skip}, interval_frames={self.interval_frames}: "
+                              "expected 0 <= interval_skip < interval_frames - 2")
         if self.pb_noise < 0 or self.pb_repel < 0:
             raise ConfigError(f"pb_noise={self.pb_noise}, pb_repel={self.pb_repel}: expected values >= 0")
         if not (0.0 <= self.alpha_max <= 1.0):
@@ -286,7 +334,7 @@ def fast() -> Preset:
         train=TrainConfig(epochs=800, loss="sum", weight_rule="adam", adam_lr=1e-3, pb_rule="adam", pb_lr=0.01,
                           pb_per="emotion", m_gamma=0.001, pb_init="features", pb_init_radius=4.0,
                           pb_repel=0.3, alpha_max=0.8, alpha_start=50,
-                          alpha_ramp=400, input_noise=0.3),
+                          alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=1.0),
         recognition=RecognitionConfig(gamma=1e-3, window=150, burn_in=0, threshold=1e-4, patience=100,
                                       max_iterations=600, init="best", alpha=0.8, stream_window=60,
                                       stream_iterations=1),

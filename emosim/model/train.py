@@ -21,6 +21,7 @@ weights), and Gaussian noise on each sequence's PB in the forward pass.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from typing import Callable, Sequence
@@ -31,9 +32,9 @@ import torch
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_lengths
 from emosim.errors import DataError, ModelError
-from emosim.model.config import Preset
+from emosim.model.config import Preset, TrainConfig
 from emosim.model.encoding import Encoder
-from emosim.model.rnnpb import PARAM_NAMES, RNNPB
+from emosim.model.rnnpb import PARAM_NAMES, RNNPB, rho_from_pb
 from emosim.model.trained import TrainedRNNPB, torch_dtype
 
 __all__ = ["TrainState", "TrainResult", "train", "prepare_batch", "initial_rho", "feature_rho"]
@@ -168,6 +169,73 @@ def _repel_grad(rho: torch.Tensor, weight: float) -> torch.Tensor:
     return g_pb * pb * (1.0 - pb)
 
 
+def _emotion_stats(x: torch.Tensor, lengths: torch.Tensor, emotion_of: np.ndarray, n_emotions: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-emotion mean and std over time (E, D) of the normalised features of its sequences."""
+    xs = x.double().numpy()
+    mu, sd = [], []
+    for e in range(n_emotions):
+        frames = np.concatenate([xs[: int(lengths[b]), b] for b in range(x.shape[1]) if emotion_of[b] == e])
+        mu.append(frames.mean(0))
+        sd.append(frames.std(0))
+    return np.stack(mu), np.stack(sd)
+
+
+def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndarray, sd: np.ndarray,
+                         tc: TrainConfig, gen: torch.Generator) -> tuple[float, dict[str, torch.Tensor]]:
+    """The interval prior's cost and weight gradients: closed-loop statistics blend along PB space.
+
+    For every pair of emotions (i, j), the PB at a random fraction
+    s ~ U(0.25, 0.75) of the way from PB_i to PB_j, and every emotion's own
+    PB (s = 0), is generated in closed loop (alpha 1, from the same blend of
+    the two emotions' first frames, as `generate` starts it) for
+    `tc.interval_frames` frames. Past the first `tc.interval_skip`, the
+    rollout's per-feature mean and std over time are pulled towards the same
+    blend of the two emotions' training means and stds:
+
+        C = interval_prior / 2 * sum_rollouts sum_d (mean_d - mu*_d)^2 + (std_d - sd*_d)^2
+
+    In normalised features the time mean of the root velocity is the walking
+    speed, the mean pose holds the head pitch, and the hands' std is their
+    swing, so this asks that a PB between two emotions moves between them,
+    and that each emotion's own closed loop keeps its training statistics.
+
+    Args:
+        net: the network (weights are read, not changed).
+        pb: (E, P) emotion PBs (the gradient does not reach them).
+        x0: (E, D) each emotion's first training frame.
+        mu, sd: (E, D) each emotion's feature means and stds over time.
+        tc: the training settings (interval_prior, interval_frames, interval_skip).
+        gen: the generator of the fractions s.
+    Returns:
+        (cost, gradients by weight name); (0.0, {}) with fewer than two emotions.
+    """
+    E = pb.shape[0]
+    pairs = list(itertools.combinations(range(E), 2))
+    if not pairs:
+        return 0.0, {}
+    s = np.concatenate([0.25 + 0.5 * torch.rand(len(pairs), generator=gen, dtype=torch.float64).numpy(), np.zeros(E)])
+    i = np.array([a for a, _ in pairs] + list(range(E)))
+    j = np.array([b for _, b in pairs] + list(range(E)))
+    w = s[:, None]
+    rho = torch.from_numpy(rho_from_pb((1 - w) * pb[i] + w * pb[j])).to(net.dtype)
+    xm = np.zeros((tc.interval_frames, len(i), x0.shape[1]))
+    xm[0] = (1 - w) * x0[i] + w * x0[j]
+    xm = torch.from_numpy(xm).to(net.dtype)
+    Y = net.forward(xm, rho, alpha=1.0).Y.double().numpy()  # (T - 1, rollouts, D)
+    seg = Y[tc.interval_skip:]
+    n = seg.shape[0]
+    mean = seg.mean(0)
+    std = np.sqrt(((seg - mean) ** 2).mean(0) + 1e-12)  # smooth at 0: d std / d seg = (seg - mean) / (n std)
+    mu_t, sd_t = (1 - w) * mu[i] + w * mu[j], (1 - w) * sd[i] + w * sd[j]
+    cost = 0.5 * tc.interval_prior * float(((mean - mu_t) ** 2 + (std - sd_t) ** 2).sum())
+    g = np.zeros_like(Y)  # dC/dY
+    g[tc.interval_skip:] = tc.interval_prior * ((mean - mu_t) / n + (std - sd_t) * (seg - mean) / (n * std))
+    # d/dY of 1/2 sum (Y - target)^2 is Y - target: a pseudo-target hands dC/dY to the BPTT kernel.
+    _, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, loss="sum", target=torch.from_numpy(Y - g).to(net.dtype))
+    return cost, grads
+
+
 def _check_clips(clips: Sequence[Clip]) -> list[str]:
     if not clips:
         raise DataError("train: no clips given")
@@ -258,6 +326,12 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
     cost = float("nan")
     noise_gen = torch.Generator().manual_seed(int(tc.seed) + 104729 + state.epoch)
     pb_gen = torch.Generator().manual_seed(int(tc.seed) + 15485863 + state.epoch)
+    interval_gen = torch.Generator().manual_seed(int(tc.seed) + 32452843 + state.epoch)
+    if tc.interval_prior > 0:  # the prior works on emotions, whatever owns a PB
+        emo_names = list(dict.fromkeys(emotions))
+        emotion_of = np.array([emo_names.index(e) for e in emotions])
+        emo_mu, emo_sd = _emotion_stats(x, lengths, emotion_of, len(emo_names))
+        emo_x0 = np.stack([x[0, int(np.argmax(emotion_of == k))].double().numpy() for k in range(len(emo_names))])
     for epoch in it:
         alpha = tc.alpha(epoch)
         rho_in = rho_g[groups]
@@ -272,6 +346,17 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
                                                       mask=mask, target=x[1:])
         else:
             cost, grads, drho, _ = net.loss_and_grads(x, rho_in.to(dtype), alpha, loss=tc.loss, mask=mask)
+        if tc.interval_prior > 0 and epoch >= tc.alpha_start:
+            pb_rows = torch.sigmoid(rho_g[groups]).numpy()
+            emo_pb = np.stack([pb_rows[emotion_of == k].mean(0) for k in range(len(emo_names))])
+            _, g_int = interval_prior_grads(net, emo_pb, emo_x0, emo_mu, emo_sd, tc, interval_gen)
+            if g_int and tc.interval_cap > 0:  # the prior may not outweigh the data
+                n_data = math.sqrt(sum(float((g * g).sum()) for g in grads.values()))
+                n_int = math.sqrt(sum(float((g * g).sum()) for g in g_int.values()))
+                if n_int > tc.interval_cap * n_data:
+                    g_int = {k: g * (tc.interval_cap * n_data / n_int) for k, g in g_int.items()}
+            if g_int:
+                grads = {k: g + g_int[k] for k, g in grads.items()}
         if tc.weight_decay > 0:
             grads = {k: g + tc.weight_decay * params[k] for k, g in grads.items()}
         if not math.isfinite(cost):
