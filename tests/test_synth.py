@@ -345,3 +345,41 @@ def test_full_default_dataset():
     assert len(clips) == 6 * 2 * 3 * 3
     assert len({c.name for c in clips}) == len(clips)
     assert all(np.isfinite(c.positions).all() for c in clips)
+
+
+def test_blend_styles_interpolates_every_parameter():
+    import dataclasses
+
+    from emosim.data.synth.emotion_style import STYLES, blend_styles
+
+    assert blend_styles("joy", "sadness", 0.0) == STYLES["joy"]
+    assert blend_styles("joy", "sadness", 1.0) == STYLES["sadness"]
+    half = blend_styles("joy", "sadness", 0.5)
+    for f in dataclasses.fields(half):  # ints in the table (head_pitch_deg=1) blend too
+        assert getattr(half, f.name) == pytest.approx(0.5 * (getattr(STYLES["joy"], f.name) + getattr(STYLES["sadness"], f.name)))
+    with pytest.raises(EmosimError, match="blend weight 1.5"):
+        blend_styles("joy", "sadness", 1.5)
+
+
+def test_interval_clip_lies_between_its_parents_in_posture():
+    from emosim.data.metrics import head_pitch_deg
+    from emosim.data.skeleton import bone_length_cv
+    from emosim.data.synth import synth_blend_clip
+
+    mid = synth_blend_clip("joy", "sadness", "walk", duration_s=2.0, fps=30.0)
+    assert mid.emotion is None and mid.source == "synth-blend:joy+sadness@0.5"
+    assert bone_length_cv(mid.positions) < 1e-9
+    lo, hi = head_pitch_deg(synth_clip("joy", "walk", duration_s=2.0, fps=30.0)), head_pitch_deg(
+        synth_clip("sadness", "walk", duration_s=2.0, fps=30.0))
+    assert lo + 0.3 * (hi - lo) < head_pitch_deg(mid) < hi - 0.3 * (hi - lo)
+
+
+def test_interval_truth_report_counts_pairs():
+    from emosim.model.case_studies import interval_truth_report
+
+    rep = interval_truth_report("walk", takes=(0,), duration_s=2.0, fps=30.0)
+    assert len(rep["pairs"]) == 10 and rep["takes_total"] == 10
+    assert 0 <= rep["expected_ge2"] <= 10
+    assert rep["takes_between_ge2"] == sum(p["takes_between_ge2"] for p in rep["pairs"].values())
+    # one take: "expected" is that take, so the two counts agree
+    assert rep["takes_between_ge2"] == rep["expected_ge2"]

@@ -32,7 +32,8 @@ from emosim.model.recognize import distance_table, recognize
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["case1", "case2", "case_bandai", "walk_contents_study", "BANDAI_WALKS", "closed_loop_report", "midpoint_report", "table_markdown", "table_csv",
+__all__ = ["case1", "case2", "case_bandai", "walk_contents_study", "BANDAI_WALKS", "closed_loop_report", "midpoint_report",
+           "interval_truth_report", "table_markdown", "table_csv",
            "plot_distance_table", "plot_pb_space", "MIDPOINT_FEATURES"]
 
 MIDPOINT_FEATURES: tuple[str, ...] = ("speed_mps", "head_pitch_deg", "arm_swing_m")
@@ -107,17 +108,57 @@ def midpoint_report(model: TrainedRNNPB, seconds: float, out_fps: float | None =
     for (name, pb) in pb_targets(model, "midpoints"):
         a, b = name.split("+")
         fm, gen = features(pb, None)
-        between = {}
-        for k in MIDPOINT_FEATURES:
-            lo, hi = sorted((feats[a][k], feats[b][k]))
-            slack = tol * (hi - lo)
-            between[k] = bool(lo - slack <= fm[k] <= hi + slack)
+        between = _between(fm, feats[a], feats[b], tol)
         out[name] = {"pb": pb.tolist(), "features": {k: fm[k] for k in MIDPOINT_FEATURES},
                      "parents": {a: {k: feats[a][k] for k in MIDPOINT_FEATURES},
                                  b: {k: feats[b][k] for k in MIDPOINT_FEATURES}},
                      "between": between, "n_between": int(sum(between.values())),
                      "finite": bool(np.isfinite(gen.positions).all())}
     return out
+
+
+def _between(mid: dict, a: dict, b: dict, tol: float) -> dict[str, bool]:
+    """Per feature: does `mid` lie in [min, max] of `a` and `b`, widened by `tol` times their difference?"""
+    out = {}
+    for k in MIDPOINT_FEATURES:
+        lo, hi = sorted((a[k], b[k]))
+        out[k] = bool(lo - tol * (hi - lo) <= mid[k] <= hi + tol * (hi - lo))
+    return out
+
+
+def interval_truth_report(behaviour: str, takes: Sequence[int] = tuple(range(10)), subject: str = "s2",
+                          duration_s: float = 5.0, fps: float = 120.0, tol: float = 0.05) -> dict:
+    """The midpoint check applied to the synthetic data's own interval emotions.
+
+    For every pair of emotions, `synth_blend_clip` makes the true half-way
+    emotion (every style parameter blended). The same test as
+    `midpoint_report` (>= 2 of the 3 features between the parents) is then
+    applied two ways:
+
+    * per take: each take of the blend against the same take of both parents;
+    * in expectation: feature means over all `takes`.
+
+    This is the most a model of these data can be asked for. A pair that
+    fails in expectation fails for the generator itself, not for the network.
+    """
+    from emosim.data.synth import synth_blend_clip, synth_clip
+
+    par = {e: [emotion_features(synth_clip(e, behaviour, subject=subject, take=k, duration_s=duration_s, fps=fps))
+               for k in takes] for e in EMOTIONS}
+    mean = lambda fs: {k: float(np.mean([f[k] for f in fs])) for k in MIDPOINT_FEATURES}  # noqa: E731
+    pairs = {}
+    for a, b in itertools.combinations(EMOTIONS, 2):
+        mid = [emotion_features(synth_blend_clip(a, b, behaviour, subject=subject, take=k, duration_s=duration_s, fps=fps))
+               for k in takes]
+        per_take = [int(sum(_between(m, pa, pb, tol).values()) >= 2) for m, pa, pb in zip(mid, par[a], par[b])]
+        expected = _between(mean(mid), mean(par[a]), mean(par[b]), tol)
+        pairs[f"{a}+{b}"] = {"takes_between_ge2": int(sum(per_take)), "expected_between": expected,
+                             "expected_ge2": bool(sum(expected.values()) >= 2), "expected_features": mean(mid),
+                             "expected_parents": {a: mean(par[a]), b: mean(par[b])}}
+    return {"behaviour": behaviour, "takes": list(takes), "pairs": pairs,
+            "takes_between_ge2": int(sum(p["takes_between_ge2"] for p in pairs.values())),
+            "takes_total": len(takes) * len(pairs),
+            "expected_ge2": int(sum(p["expected_ge2"] for p in pairs.values()))}
 
 
 def table_markdown(names: Sequence[str], table: np.ndarray, title: str = "") -> str:
@@ -378,7 +419,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     import json
 
     ap = argparse.ArgumentParser(prog="python -m emosim.model.case_studies", description=__doc__.splitlines()[0])
-    ap.add_argument("case", choices=("case1", "case2", "bandai"))
+    ap.add_argument("case", choices=("case1", "case2", "bandai", "interval-truth"))
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--preset", default="fast", choices=("fast", "paper"))
     ap.add_argument("--data", type=Path, default=None, help="Bandai data folder (case 'bandai')")
@@ -393,6 +434,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
         summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
                                          "still_by_end_of_long")}
                    for b, e in rep["behaviours"].items()}
+    elif args.case == "interval-truth":
+        rep = {b: interval_truth_report(b) for b in ("stand", "walk")}
+        atomic_write_json(args.out / "interval_truth.json", rep)
+        summary = {b: {k: r[k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")} for b, r in rep.items()}
     elif args.case == "case2":
         rep = case2(args.out, preset, progress=True)
         summary = {k: rep[k] for k in ("accuracy", "iterations_mean", "diagonal_dominant", "min_centroid_distance")}

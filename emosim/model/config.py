@@ -29,30 +29,36 @@ Case 2 train in seconds to a minute on 2 cores:
   training (`pb_noise`, off here) smooths the PB -> motion map a little
   more (walk midpoints 9, 8, 9, 7, 9 of 10 with 0.05) but makes the net
   less sensitive to the PB and unseen-take recognition fell to 0.77;
-* an interval prior (`interval_prior` 100, `interval_cap` 1; the paper has
+* an interval prior (`interval_prior` 100, `interval_cap` 2; the paper has
   none): every epoch from `alpha_start` on, each pair of emotions is
   generated in closed loop at a random point 25-75% of the way between their
   PBs, and each emotion at its own PB, for 4 s; past the first second, each
   rollout's per-feature mean and std over time are pulled towards the same
   blend of the two emotions' training means and stds (an emotion's own, at
   its own PB). Its gradient reaches the weights, not the PBs, and is scaled
-  down to at most the data gradient's norm (uncapped, the closed-loop BPTT
-  now and then swamped the data term and the fit fell apart). The time mean
-  of the root velocity is the walking speed, the mean pose carries the head
-  pitch and the hands' std is their swing, so this asks that a PB between
-  two emotions moves between them. The point is drawn anew each epoch, so
-  the exact midpoint is one of a continuum of trained points, nothing
-  special. Measured, synthetic data, seeds 0-9, with vs without it:
+  down to at most twice the data gradient's norm (uncapped, the closed-loop
+  BPTT now and then swamped the data term and the fit fell apart). The time
+  mean of the root velocity is the walking speed, the mean pose carries the
+  head pitch and the hands' std is their swing, so this asks that a PB
+  between two emotions moves between them. The point is drawn anew each
+  epoch, so the exact midpoint is one of a continuum of trained points,
+  nothing special. Measured, synthetic data, seeds 0-9, with vs without it:
   - Case 1 walk midpoints between their parents on >= 2 of 3 features:
     100/100 vs 85/100.
   - Each trained PB's generated walk, error of each feature against its
     training clips in units of that feature's spread across the five
-    emotions: 0.01-0.12 vs 0.02-0.15.
-  - Stand midpoints: 53/100 vs 47/100.
-  - Case 2 unseen-take accuracy: mean 0.993 (eight seeds 1.0, two 0.967)
-    vs 0.963.
-  Training takes about twice as long: a Case 1 walk net 8-9 s instead of
-  4 s, two runs sharing the 2 cores;
+    emotions: 0.03-0.19 vs 0.02-0.15.
+  - Stand midpoints: 73/100 vs 47/100.
+  - Case 2 unseen-take accuracy: 1.0 on all ten seeds vs mean 0.963.
+  - Bandai (real walks), seeds 0-2: leave-one-content-out recognition 0.75,
+    0.70, 0.65 vs 0.70, 0.65, 0.75; generation midpoints 10, 9, 9 of 10 vs
+    8, 7, 7.
+  With cap 1: walks 100/100 with errors 0.01-0.12, but stands 53/100 and
+  Case 2 mean 0.993. With cap 2, the quiet stands (sadness, pride) keep
+  moving at 3-10x their training motion in the tenth second of a 10 s
+  stand, where with cap 1 they more often came to a stop. Training takes
+  about twice as long: a Case 1 walk net 8-9 s instead of 4 s, two runs
+  sharing the 2 cores;
 * tried for the Case 1 midpoints and dropped (walk and stand midpoints
   between their parents, seeds 0-3 or 0-4, no better than this preset):
   adding the features' standard deviations over time to the PCA layout,
@@ -334,7 +340,7 @@ def fast() -> Preset:
         train=TrainConfig(epochs=800, loss="sum", weight_rule="adam", adam_lr=1e-3, pb_rule="adam", pb_lr=0.01,
                           pb_per="emotion", m_gamma=0.001, pb_init="features", pb_init_radius=4.0,
                           pb_repel=0.3, alpha_max=0.8, alpha_start=50,
-                          alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=1.0),
+                          alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=2.0),
         recognition=RecognitionConfig(gamma=1e-3, window=150, burn_in=0, threshold=1e-4, patience=100,
                                       max_iterations=600, init="best", alpha=0.8, stream_window=60,
                                       stream_iterations=1),

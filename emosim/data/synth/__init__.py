@@ -19,7 +19,7 @@ The per-emotion parameter table and its sources are in `emotion_style`.
 
 from emosim.data.synth.body_spec import SUBJECTS, BodySpec
 from emosim.data.synth.emotion_style import STYLES, SYNTH_EMOTIONS, EmotionStyle
-from emosim.data.synth.generate import SynthConfig, synth_clip, synth_dataset, synth_kinect_clip
+from emosim.data.synth.generate import SynthConfig, synth_blend_clip, synth_clip, synth_dataset, synth_kinect_clip
 
 __all__ = [
     "BodySpec",
@@ -29,6 +29,7 @@ __all__ = [
     "SYNTH_EMOTIONS",
     "SynthConfig",
     "synth_clip",
+    "synth_blend_clip",
     "synth_kinect_clip",
     "synth_dataset",
 ]

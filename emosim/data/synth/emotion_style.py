@@ -46,10 +46,12 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from emosim.constants import LABELS
 from emosim.errors import DataError
 
-__all__ = ["EmotionStyle", "STYLES", "SYNTH_EMOTIONS", "style_for"]
+__all__ = ["EmotionStyle", "STYLES", "SYNTH_EMOTIONS", "style_for", "blend_styles"]
 
 #: The labels the generator knows: every label but Bandai's "tired".
 SYNTH_EMOTIONS: tuple[str, ...] = tuple(e for e in LABELS if e != "tired")
@@ -144,6 +146,15 @@ STYLES: dict[str, EmotionStyle] = {
         stand_shift_m=0.02, stand_shift_hz=0.08, stand_breath_hz=0.22, stand_scan_deg=3, stand_tremor_deg=0.0,
     ),
 }
+
+
+def blend_styles(a: str, b: str, weight: float) -> EmotionStyle:
+    """The style (1 - weight) * STYLES[a] + weight * STYLES[b], field by field: a true "interval" emotion."""
+    if not (np.isfinite(weight) and 0.0 <= weight <= 1.0):
+        raise DataError(f"blend weight {weight!r}: expected a number in [0, 1]")
+    sa, sb = style_for(a), style_for(b)
+    return EmotionStyle(**{f.name: (1.0 - weight) * getattr(sa, f.name) + weight * getattr(sb, f.name)
+                           for f in dataclasses.fields(EmotionStyle)})
 
 
 def style_for(emotion: str) -> EmotionStyle:

@@ -10,13 +10,13 @@ from emosim.constants import BEHAVIOURS, KINECT_FPS, UPPER_BODY_JOINTS
 from emosim.data.clip import Clip
 from emosim.data.synth._maths import keyed_rng, smooth_noise
 from emosim.data.synth.body_spec import SUBJECTS, subject_spec
-from emosim.data.synth.emotion_style import SYNTH_EMOTIONS, style_for
+from emosim.data.synth.emotion_style import SYNTH_EMOTIONS, EmotionStyle, blend_styles, style_for
 from emosim.data.synth.feet import GRID_FPS
 from emosim.data.synth.kinematics import build_positions, slice_pose
 from emosim.data.synth.pose import stand_pose, walk_pose
 from emosim.errors import ConfigError, DataError
 
-__all__ = ["SynthConfig", "synth_clip", "synth_kinect_clip", "synth_dataset"]
+__all__ = ["SynthConfig", "synth_clip", "synth_blend_clip", "synth_kinect_clip", "synth_dataset"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +83,33 @@ def synth_clip(emotion: str, behaviour: str, subject: str = "s2", take: int = 0,
     Returns:
         A Clip with positions (T, 26, 3) in metres and source "synth".
     """
-    style = style_for(emotion)
+    return _make_clip(style_for(emotion), emotion, behaviour, subject, take, seed, duration_s, fps,
+                      rng_key=(emotion,), source="synth")
+
+
+def synth_blend_clip(emotion_a: str, emotion_b: str, behaviour: str, weight: float = 0.5, subject: str = "s2",
+                     take: int = 0, seed: int = 0, duration_s: float = 5.0, fps: float = 120.0) -> Clip:
+    """A take of the "interval" emotion between two: every style parameter blended (`blend_styles`).
+
+    The ground truth the RNNPB's PB midpoints can be held against: what the
+    generator itself makes of, say, half joy and half sadness. The take's
+    noise is drawn for the blend (not reused from either parent).
+
+    Args:
+        emotion_a, emotion_b: the two emotions.
+        weight: 0 gives emotion_a's style, 1 emotion_b's.
+        Others as `synth_clip`.
+    Returns:
+        A Clip with no emotion label and source "synth-blend:{a}+{b}@{weight}".
+    """
+    style = blend_styles(emotion_a, emotion_b, float(weight))
+    tag = f"{emotion_a}+{emotion_b}@{float(weight):g}"
+    return _make_clip(style, None, behaviour, subject, take, seed, duration_s, fps,
+                      rng_key=("blend", tag), source=f"synth-blend:{tag}")
+
+
+def _make_clip(style: EmotionStyle, emotion: str | None, behaviour: str, subject: str, take: int, seed: int,
+               duration_s: float, fps: float, rng_key: tuple, source: str) -> Clip:
     _check_behaviour(behaviour)
     body = subject_spec(subject)
     _check_timing(duration_s, fps)
@@ -92,12 +118,12 @@ def synth_clip(emotion: str, behaviour: str, subject: str = "s2", take: int = 0,
     t = np.concatenate([t_out, t_grid])
     # the subject's own habits are fixed across takes and emotions; the take's noise is not
     subj = keyed_rng(seed, "subject", subject).standard_normal(8) * 0.5
-    rng = keyed_rng(seed, "take", emotion, behaviour, subject, int(take))
+    rng = keyed_rng(seed, "take", *rng_key, behaviour, subject, int(take))
     make = walk_pose if behaviour == "walk" else stand_pose
     pose = make(body, style, rng, subj, t, len(t_out))
     positions = build_positions(body, slice_pose(pose, len(t_out)))
     clip = Clip(positions=positions, fps=float(fps), emotion=emotion, behaviour=behaviour,
-                subject=subject, take=int(take), source="synth")
+                subject=subject, take=int(take), source=source)
     return clip.canonicalise(floor_percentile=0.0)
 
 
