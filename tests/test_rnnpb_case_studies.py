@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from emosim.model.case_studies import case1, case2, plot_distance_table, table_csv, table_markdown
 from emosim.model.config import fast
@@ -80,3 +81,12 @@ def test_case_bandai_names_the_folder_without_files(tmp_path):
 
     with pytest.raises(DataError, match=str(tmp_path)):
         case_bandai(tmp_path, tmp_path / "out")
+
+
+def test_case_studies_cli_refuses_a_bad_thread_count(tmp_path, capsys):
+    from emosim.model.case_studies import _main
+
+    with pytest.raises(SystemExit) as exc:
+        _main(["case1", "--out", str(tmp_path), "--threads", "0"])
+    assert exc.value.code == 2 and "--threads 0: expected a positive count" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing written

@@ -414,7 +414,8 @@ def walk_contents_study(clips: dict[tuple[str, str], Clip], out_dir: str | os.Pa
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    """python -m emosim.model.case_studies {case1,case2,bandai} --out DIR [--preset fast|paper] [--data DIR] [--pb-init ...]."""
+    """python -m emosim.model.case_studies {case1,case2,bandai,interval-truth} --out DIR [--preset fast|paper]
+    [--data DIR] [--pb-init ...] [--seed N] [--threads N]."""
     import argparse
     import json
 
@@ -425,10 +426,22 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=None, help="Bandai data folder (case 'bandai')")
     ap.add_argument("--pb-init", default=None, choices=("circle", "features"),
                     help="initial PB layout (default: the preset's)")
+    ap.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
+    ap.add_argument("--test-takes", default="2,3", help="case2: comma-separated takes to recognise (default 2,3)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="torch threads; results depend on it a little (BLAS sums in another order)")
     args = ap.parse_args(argv)
     preset = get_preset(args.preset)
     if args.pb_init is not None:
         preset = preset.with_(pb_init=args.pb_init)
+    if args.seed is not None:
+        preset = preset.with_(seed=args.seed)
+    if args.threads is not None:
+        if args.threads < 1:
+            ap.error(f"--threads {args.threads}: expected a positive count")
+        import torch
+
+        torch.set_num_threads(args.threads)
     if args.case == "case1":
         rep = case1(args.out, preset, progress=True)
         summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
@@ -439,7 +452,11 @@ def _main(argv: Sequence[str] | None = None) -> int:
         atomic_write_json(args.out / "interval_truth.json", rep)
         summary = {b: {k: r[k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")} for b, r in rep.items()}
     elif args.case == "case2":
-        rep = case2(args.out, preset, progress=True)
+        try:
+            test_takes = tuple(int(t) for t in args.test_takes.split(","))
+        except ValueError:
+            ap.error(f"--test-takes {args.test_takes!r}: expected comma-separated take numbers, e.g. 2,3,4")
+        rep = case2(args.out, preset, test_takes=test_takes, progress=True)
         summary = {k: rep[k] for k in ("accuracy", "iterations_mean", "diagonal_dominant", "min_centroid_distance")}
         print((args.out / "table2.md").read_text())
     else:
