@@ -9,8 +9,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from emosim.constants import EMOTIONS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS
-from emosim.envs.base import PelvisCameraRenderer, fix_action
+from emosim.constants import EMOTIONS
+from emosim.envs.base import HumanoidEnvBase, fix_action
 from emosim.errors import ConfigError
 
 __all__ = ["ExpressEnv", "ExpressWeights", "default_recognizer_model"]
@@ -36,7 +36,7 @@ def default_recognizer_model(behaviour: str = "stand", seed: int = 0):
     return model
 
 
-class ExpressEnv(PelvisCameraRenderer, gym.Env):
+class ExpressEnv(HumanoidEnvBase, gym.Env):
     """Express an emotion: the reward is how close the RNNPB recogniser's PB of the
     agent's own recent motion comes to a target PB (a trained emotion or a midpoint).
 
@@ -79,8 +79,7 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         from emosim.humanoid import load_model
         from emosim.model import StreamingRecognizer, load_checkpoint, pb_targets
 
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode {render_mode!r}; expected one of {', '.join(self.metadata['render_modes'])} or None")
+        self._check_render_mode(render_mode)
         if model is None:
             model = default_recognizer_model(behaviour)
         elif isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
@@ -103,31 +102,18 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         self.action_scale, self.sigma = float(action_scale), float(sigma)
         self.fall_height_ratio, self.weights = float(fall_height_ratio), reward_weights
 
-        self.model = load_model()
-        self.data = mujoco.MjData(self.model)
-        self.frame_skip = max(1, int(round(1.0 / (model.encoder.fps * self.model.opt.timestep))))
-        self.control_dt = self.frame_skip * self.model.opt.timestep
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
-        self._act_qadr = self.model.jnt_qposadr[self.model.actuator_trnid[:, 0]]
-        rng = self.model.jnt_range[self.model.actuator_trnid[:, 0]]
-        self._lo, self._hi = rng[:, 0], rng[:, 1]
-        self._half = 0.5 * (self._hi - self._lo)
+        self._setup_humanoid(load_model(), model.encoder.fps)
         self._stand = self.model.qpos0[self._act_qadr].copy()
-        self._sites = np.array([self.model.site(n).id for n in HUMANOID_KEYPOINT_SITES])
-        self._touch = np.array([self.model.sensor_adr[self.model.sensor(n).id] for n in HUMANOID_TOUCH_SENSORS])
-        self._pelvis = self.model.body(HUMANOID_ROOT_BODY).id
         self._thorax = self.model.body("thorax").id
         P = self.target_pb.size
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        n_obs = 1 + 4 + nu + self.model.nv + 4 + 2 * P + 1
+        n_obs = self._proprioception_size() + 2 * P + 1
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
         self._pb, self._conf, self._emotion = self.net.pb.mean(0), 0.0, None
 
     def _obs(self) -> np.ndarray:
-        d = self.data
-        parts = [d.qpos[2:3], d.qpos[3:7], d.qpos[self._act_qadr], d.qvel,
-                 (d.sensordata[self._touch] > 1.0).astype(np.float64), self.target_pb, self._pb, [self._conf]]
+        parts = self._proprioception() + [self.target_pb, self._pb, [self._conf]]
         return np.concatenate(parts).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -150,7 +136,7 @@ class ExpressEnv(PelvisCameraRenderer, gym.Env):
         self.data.ctrl[:] = np.clip(self._stand + a * self.action_scale * self._half, self._lo, self._hi)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         terminated, reason = False, None
-        if self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(self.data.qpos).all():
+        if self._diverged():
             terminated, reason = True, "diverged"
             mujoco.mj_resetData(self.model, self.data)
             mujoco.mj_forward(self.model, self.data)

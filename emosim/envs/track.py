@@ -11,8 +11,8 @@ import numpy as np
 
 from emosim.humanoid import finite_difference_qvel
 
-from emosim.constants import EMOTIONS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS, JOINT_INDEX
-from emosim.envs.base import PelvisCameraRenderer, fix_action
+from emosim.constants import EMOTIONS, JOINT_INDEX
+from emosim.envs.base import HumanoidEnvBase, fix_action
 from emosim.errors import ConfigError
 from emosim.sim.tracker import model_and_spec, reference_keypoints
 
@@ -48,7 +48,7 @@ def resample_qpos(model, qpos: np.ndarray, fps: float, new_fps: float) -> np.nda
     return out
 
 
-class TrackEnv(PelvisCameraRenderer, gym.Env):
+class TrackEnv(HumanoidEnvBase, gym.Env):
     """Track a reference motion (retargeted mocap or RNNPB output) with PD targets.
 
     The humanoid is assets/humanoid.xml (scaled to the reference's performer).
@@ -100,8 +100,7 @@ class TrackEnv(PelvisCameraRenderer, gym.Env):
         width: int = 320,
         height: int = 240,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode {render_mode!r}; expected one of {', '.join(self.metadata['render_modes'])} or None")
+        self._check_render_mode(render_mode)
         if reference is None:
             from emosim.envs.references import default_reference
 
@@ -120,12 +119,7 @@ class TrackEnv(PelvisCameraRenderer, gym.Env):
         self.max_keypoint_error_m = float(max_keypoint_error_m)
         self.weights = reward_weights
 
-        self.model, _ = model_and_spec(reference)
-        self.data = mujoco.MjData(self.model)
-        dt = self.model.opt.timestep
-        self.frame_skip = max(1, int(round(1.0 / (control_fps * dt))))
-        self.control_dt = self.frame_skip * dt
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
+        self._setup_humanoid(model_and_spec(reference)[0], control_fps)
         qpos_ref = np.asarray(reference.qpos, dtype=np.float64)
         self.qpos_ref = resample_qpos(self.model, qpos_ref, float(reference.fps), 1.0 / self.control_dt)
         if self.qpos_ref.shape[0] < 3:
@@ -141,17 +135,9 @@ class TrackEnv(PelvisCameraRenderer, gym.Env):
         if not np.isfinite(self.code).all():
             raise ConfigError(f"pb {pb!r}: expected finite numbers")
 
-        self._act_qadr = self.model.jnt_qposadr[self.model.actuator_trnid[:, 0]]
-        self._act_dof = self.model.jnt_dofadr[self.model.actuator_trnid[:, 0]]
-        rng = self.model.jnt_range[self.model.actuator_trnid[:, 0]]
-        self._lo, self._hi = rng[:, 0], rng[:, 1]
-        self._half = 0.5 * (self._hi - self._lo)
-        self._sites = np.array([self.model.site(n).id for n in HUMANOID_KEYPOINT_SITES])
-        self._touch = np.array([self.model.sensor_adr[self.model.sensor(n).id] for n in HUMANOID_TOUCH_SENSORS])
-        self._pelvis = self.model.body(HUMANOID_ROOT_BODY).id
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        n_obs = 1 + 4 + nu + self.model.nv + 4 + len(self.lookahead) * (nu + 7) + 1 + self.code.size
+        n_obs = self._proprioception_size() + len(self.lookahead) * (nu + 7) + 1 + self.code.size
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
         self._t = 0
 
@@ -161,8 +147,7 @@ class TrackEnv(PelvisCameraRenderer, gym.Env):
 
     def _obs(self) -> np.ndarray:
         d = self.data
-        parts = [d.qpos[2:3], d.qpos[3:7], d.qpos[self._act_qadr], d.qvel,
-                 (d.sensordata[self._touch] > 1.0).astype(np.float64)]
+        parts = self._proprioception()
         for k in self.lookahead:
             ref = self.qpos_ref[self._ref_index(k)]
             parts += [ref[self._act_qadr], ref[:3] - d.qpos[:3], ref[3:7]]
@@ -213,9 +198,8 @@ class TrackEnv(PelvisCameraRenderer, gym.Env):
         self.data.ctrl[:] = np.clip(target, self._lo, self._hi)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._t += 1
-        diverged = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(self.data.qpos).all()
         terminated, reason = False, None
-        if diverged:
+        if self._diverged():
             terminated, reason = True, "diverged"
             mujoco.mj_resetData(self.model, self.data)
             self.data.qpos[:] = self.qpos_ref[self._ref_index()]
