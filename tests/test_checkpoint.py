@@ -48,6 +48,9 @@ def test_resume_from_checkpoint_continues(tmp_path, trained):
     more = train(clips, model.preset, epochs=3, resume=(model, state))
     assert more.state.epoch == res.state.epoch + 3
     assert len(more.state.history) == res.state.epoch + 3
+    # through the file, the random streams (input noise here) carry on: same as 7 epochs in one go
+    straight = train(clips, res.model.preset.with_(epochs=res.state.epoch + 3))
+    assert torch.allclose(more.model.net.params["W_hh"], straight.model.net.params["W_hh"])
 
 
 def test_bad_files_raise_model_error(tmp_path):

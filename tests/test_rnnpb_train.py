@@ -67,9 +67,11 @@ def test_fast_preset_learns_and_is_deterministic():
     assert a.model.min_pb_distance() > 0
 
 
-def test_resume_equals_uninterrupted_run():
+@pytest.mark.parametrize("extra", [dict(input_noise=0.0), dict(alpha_start=0, alpha_ramp=5)],
+                         ids=["plain", "noise-closed-loop-interval-prior"])
+def test_resume_equals_uninterrupted_run(extra):
     clips = _clips()
-    p = _tiny(fast(), epochs=10, input_noise=0.0)
+    p = _tiny(fast(), epochs=10, **extra)
     full = train(clips, p)
     half = train(clips, p, epochs=5)
     rest = train(clips, p, epochs=5, resume=(half.model, half.state))

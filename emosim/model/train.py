@@ -51,6 +51,9 @@ class TrainState:
         adam_m, adam_v: Adam moments of the weights (weight_rule "adam").
         pb_m, pb_v: Adam moments of rho (pb_rule "adam").
         history: cost after each epoch.
+        rng: states (uint8 tensors) of the input-noise, PB-noise and
+            interval-prior generators after the last epoch, by name, so a
+            resumed run draws what the uninterrupted one would have.
     """
 
     epoch: int = 0
@@ -61,10 +64,12 @@ class TrainState:
     pb_m: torch.Tensor | None = None
     pb_v: torch.Tensor | None = None
     history: list[float] = dataclasses.field(default_factory=list)
+    rng: dict[str, torch.Tensor] = dataclasses.field(default_factory=dict)
 
     def state_dict(self) -> dict:
         """Tensors and plain types only."""
-        d = {"epoch": self.epoch, "history": torch.tensor(self.history, dtype=torch.float64)}
+        d = {"epoch": self.epoch, "history": torch.tensor(self.history, dtype=torch.float64),
+             "rng": {k: v.clone() for k, v in self.rng.items()}}
         for name in ("eta", "prev_grad", "adam_m", "adam_v"):
             d[name] = {k: v.clone() for k, v in getattr(self, name).items()}
         for name in ("pb_m", "pb_v"):
@@ -78,7 +83,7 @@ class TrainState:
         return cls(epoch=int(d["epoch"]), history=[float(v) for v in d["history"]],
                    eta=dict(d["eta"]), prev_grad=dict(d["prev_grad"]),
                    adam_m=dict(d["adam_m"]), adam_v=dict(d["adam_v"]),
-                   pb_m=d.get("pb_m"), pb_v=d.get("pb_v"))
+                   pb_m=d.get("pb_m"), pb_v=d.get("pb_v"), rng=dict(d.get("rng", {})))
 
 
 @dataclasses.dataclass
@@ -327,6 +332,10 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
     noise_gen = torch.Generator().manual_seed(int(tc.seed) + 104729 + state.epoch)
     pb_gen = torch.Generator().manual_seed(int(tc.seed) + 15485863 + state.epoch)
     interval_gen = torch.Generator().manual_seed(int(tc.seed) + 32452843 + state.epoch)
+    gens = {"input_noise": noise_gen, "pb_noise": pb_gen, "interval": interval_gen}
+    for name, gen in gens.items():  # a resumed run carries on each stream where it stopped
+        if name in state.rng:
+            gen.set_state(state.rng[name])
     if tc.interval_prior > 0:  # the prior works on emotions, whatever owns a PB
         emo_names = list(dict.fromkeys(emotions))
         emotion_of = np.array([emo_names.index(e) for e in emotions])
@@ -393,6 +402,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         model.rho = rho_g[groups].clone()
         state.epoch += 1
         state.history.append(cost)
+        state.rng = {name: gen.get_state() for name, gen in gens.items()}
         if callback is not None:
             callback(epoch, cost)
     return TrainResult(model=model, state=state, seconds=time.perf_counter() - t0, final_loss=cost)
