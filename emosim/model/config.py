@@ -181,7 +181,8 @@ class TrainConfig:
             towards the blend of the two emotions' feature means and stds, and
             each emotion's own rollout towards its own (see
             `emosim.model.train.interval_prior_grads`). From epoch
-            `alpha_start` on; the weights see it, the PBs do not.
+            `alpha_start` on; the weights see it, the PBs do not. Its cost
+            is not part of the loss `train` reports.
         interval_frames: frames of each prior rollout (at the model rate).
         interval_skip: leading frames of a rollout left out of its statistics
             (the transient from the start pose).
