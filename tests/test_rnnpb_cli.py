@@ -50,6 +50,11 @@ def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
                  "--epochs", "0", "--pb-init", "features"]) == 0
     feat = json.loads(capsys.readouterr().out)["trained_pb"]
     assert not np.allclose(np.array(list(dyn.values())), np.array(list(feat.values())))
+    # --interval-prior 0 switches the fast preset's prior off (the paper-faithful ablation)
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(other),
+                 "--epochs", "0", "--interval-prior", "0"]) == 0
+    capsys.readouterr()
+    assert json.loads((tmp_path / "walk_circle.config.json").read_text())["train"]["interval_prior"] == 0.0
 
     gen = tmp_path / "gen"
     assert main(["generate", "--model", str(model), "--pb", "midpoints", "--seconds", "1.0", "--out", str(gen)]) == 0

@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pb-init", default=None, choices=("circle", "features"),
                    help="initial PB layout: evenly on a circle, or from the data's principal components "
                         "(default: the preset's; see emosim.model.config)")
+    p.add_argument("--interval-prior", type=float, default=None, metavar="W",
+                   help="weight of the interval prior (default: the preset's; fast 100, paper 0 = off; "
+                        "see emosim.model.config)")
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
     p.add_argument("--resume", action="store_true", help="continue training the checkpoint at --out")
@@ -88,6 +91,8 @@ def _train(args: argparse.Namespace) -> int:
         preset = preset.with_(seed=args.seed)
     if args.pb_init is not None:
         preset = preset.with_(pb_init=args.pb_init)
+    if args.interval_prior is not None:
+        preset = preset.with_(interval_prior=args.interval_prior)
     clips = _load_clips(args.data, args.behaviour, args.view, args.subject, args.takes)
     resume = None
     if args.resume:
