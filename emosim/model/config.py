@@ -59,8 +59,9 @@ Case 2 train in seconds to a minute on 2 cores:
   stand, where with cap 1 they more often came to a stop. Training takes
   about twice as long: a Case 1 walk net 8-9 s instead of 4 s, two runs
   sharing the 2 cores;
-* tried for the Case 1 midpoints and dropped (walk and stand midpoints
-  between their parents, seeds 0-3 or 0-4, no better than this preset):
+* tried for the Case 1 midpoints before the interval prior and dropped (walk
+  and stand midpoints between their parents, seeds 0-3 or 0-4, no better
+  than the preset without the prior):
   adding the features' standard deviations over time to the PCA layout,
   PCA of the emotion features (speed, arm swing, head and trunk pitch)
   instead, a ring or a flatter (1-D) layout, a frozen layout, PB radius 1
