@@ -121,6 +121,6 @@ def test_case2_recognises_unseen_synthetic_takes():
     rec = recognize(model, te)
     truth = [c.emotion for c in te]
     assert model.min_centroid_distance() > 0.05  # no PB collapse
-    # chance is 0.2; goal >= 0.95, i.e. at most one of the 30 wrong. Measured 1.0 on each of seeds 0-9
-    # (without the fast preset's interval prior: 0.90-1.0, mean 0.963)
+    # chance is 0.2; goal >= 0.95, i.e. at most one of the 30 wrong. Measured over seeds 0-9: 1.0 on
+    # nine, 0.967 on seed 9; this is seed 0 (without the fast preset's interval prior: mean 0.963)
     assert rec.accuracy(truth) >= 0.95

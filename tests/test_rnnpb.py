@@ -119,3 +119,28 @@ def test_float32_kernels_agree_with_float64(alpha, use_mask, noisy):
     tr32, tr64 = net32.forward(x32, rho.float(), alpha), net64.forward(x, rho, alpha)
     for f in ("U", "Hs", "Y"):
         assert torch.allclose(getattr(tr32, f).double(), getattr(tr64, f), atol=1e-5), f
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 1.0])
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_output_grad_hook_gives_the_squared_error_path(alpha, dtype):
+    """A cost handed in as output_grad (here the same squared error) gets the built-in path's gradients."""
+    g = torch.Generator().manual_seed(2)
+    T, B, D = 9, 3, 4
+    net = RNNPB(D, hidden=6, pb_size=2, seed=1, dtype=dtype)
+    net.params["c"] += 0.1 * torch.randn(D, generator=g, dtype=torch.float64).to(dtype)
+    x = torch.randn(T, B, D, generator=g, dtype=torch.float64).to(dtype)
+    rho = torch.randn(B, 2, generator=g, dtype=torch.float64).to(dtype)
+    target = x[1:].double().numpy()
+    cost, grads, drho, per = net.loss_and_grads(x, rho, alpha, loss="sum")
+
+    def squared_error(Y):
+        r = Y - target
+        return 0.5 * (r * r).sum(axis=(0, 2)), r
+
+    cost_h, grads_h, drho_h, per_h = net.loss_and_grads(x, rho, alpha, output_grad=squared_error)
+    tol = dict(rtol=1e-4, atol=1e-4) if dtype == torch.float32 else dict(rtol=1e-10, atol=1e-12)
+    assert cost_h == pytest.approx(cost, rel=tol["rtol"])
+    assert torch.allclose(per_h, per, **tol) and torch.allclose(drho_h, drho, **tol)
+    for name in PARAM_NAMES:
+        assert torch.allclose(grads_h[name], grads[name], **tol), name

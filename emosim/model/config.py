@@ -47,18 +47,19 @@ Case 2 train in seconds to a minute on 2 cores:
     100/100 vs 85/100.
   - Each trained PB's generated walk, error of each feature against its
     training clips in units of that feature's spread across the five
-    emotions: 0.03-0.19 vs 0.02-0.15.
-  - Stand midpoints: 73/100 vs 47/100.
-  - Case 2 unseen-take accuracy: 1.0 on all ten seeds vs mean 0.963.
-  - Bandai (real walks), seeds 0-2: leave-one-content-out recognition 0.75,
-    0.70, 0.65 vs 0.70, 0.65, 0.75; generation midpoints 10, 9, 9 of 10 vs
+    emotions: 0.02-0.15 both ways.
+  - Stand midpoints: 70/100 vs 47/100.
+  - Case 2 unseen-take accuracy: 1.0 on nine seeds and 0.967 on one, vs
+    mean 0.963.
+  - Bandai (real walks), seeds 0-2: leave-one-content-out recognition 0.60,
+    0.65, 0.80 vs 0.70, 0.65, 0.75; generation midpoints 9, 9, 9 of 10 vs
     8, 7, 7.
-  With cap 1: walks 100/100 with errors 0.01-0.12, but stands 53/100 and
-  Case 2 mean 0.993. With cap 2, the quiet stands (sadness, pride) keep
-  moving at 3-10x their training motion in the tenth second of a 10 s
-  stand, where with cap 1 they more often came to a stop. Training takes
-  about twice as long: a Case 1 walk net 8-9 s instead of 4 s, two runs
-  sharing the 2 cores;
+  With cap 1 (measured before the prior's gradient skipped a float32
+  round trip): walks 100/100, but stands 53/100 and Case 2 mean 0.993.
+  With cap 2, the quiet stands (sadness, pride) either stop or keep moving
+  at 6-9x their training motion in the tenth second of a 10 s stand.
+  Training takes about twice as long: a Case 1 walk net 8-9 s instead of
+  4 s, two runs sharing the 2 cores;
 * tried for the Case 1 midpoints before the interval prior and dropped (walk
   and stand midpoints between their parents, seeds 0-3 or 0-4, no better
   than the preset without the prior):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Callable
 
 import numpy as np
 import torch
@@ -440,7 +441,9 @@ class RNNPB:
     @torch.no_grad()
     def loss_and_grads(self, x: torch.Tensor, rho: torch.Tensor, alpha: float = 0.0, loss: str = "mean",
                        mask: torch.Tensor | None = None, weights: bool = True,
-                       target: torch.Tensor | None = None) -> tuple[float, dict[str, torch.Tensor] | None, torch.Tensor, torch.Tensor]:
+                       target: torch.Tensor | None = None,
+                       output_grad: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+                       ) -> tuple[float, dict[str, torch.Tensor] | None, torch.Tensor, torch.Tensor]:
         """Cost and its exact gradients by BPTT.
 
         Args:
@@ -453,6 +456,10 @@ class RNNPB:
             weights: also return weight gradients (False in recognition: PB only).
             target: (T-1, B, D) prediction targets; default x[1:] (set it when
                 the inputs are noisy copies of the targets).
+            output_grad: another cost of the predictions instead of the squared
+                error (target, mask and loss are then unused): called with
+                the predictions Y (T-1, B, D) as a float64 array, it returns
+                (per-sequence cost (B,), dC/dY (T-1, B, D)); BPTT runs from there.
         Returns:
             (cost, weight grads dict or None, dC/drho (B, P), per-sequence cost (B,)).
         """
@@ -463,13 +470,21 @@ class RNNPB:
         bufs = self._buffers(T, B)
         tr, c_added = self._forward(x, rho, alpha, bufs, False, weights)
         p = self.params
-        mask_np, k = self._scale(x, mask, loss)
-        tgt = np.ascontiguousarray((x[1:] if target is None else target.detach().to(self.dtype)).numpy())
-        acc, csum = np.empty((B, D)), np.empty((B, D))
         c = p["c"].contiguous().numpy()
-        # Y -> e = dC/dy_t without the feedback path, in place; per-(b, d) sums of r^2 and of e.
-        _output_error(bufs["Y"], np.zeros_like(c) if c_added else c, tgt, mask_np, k, acc, csum)
-        per_seq = torch.from_numpy(0.5 * k * acc.sum(1)).to(self.dtype)
+        if output_grad is not None:
+            if not c_added:
+                bufs["Y"] += c
+            seq_cost, dY = output_grad(bufs["Y"].astype(np.float64))
+            bufs["Y"][...] = dY  # Y -> e = dC/dy_t without the feedback path
+            csum = dY.sum(0)
+            per_seq = torch.as_tensor(np.asarray(seq_cost, dtype=np.float64)).to(self.dtype)
+        else:
+            mask_np, k = self._scale(x, mask, loss)
+            tgt = np.ascontiguousarray((x[1:] if target is None else target.detach().to(self.dtype)).numpy())
+            acc, csum = np.empty((B, D)), np.empty((B, D))
+            # Y -> e = dC/dy_t without the feedback path, in place; per-(b, d) sums of r^2 and of e.
+            _output_error(bufs["Y"], np.zeros_like(c) if c_added else c, tgt, mask_np, k, acc, csum)
+            per_seq = torch.from_numpy(0.5 * k * acc.sum(1)).to(self.dtype)
         e, dA = tr.Y, torch.from_numpy(bufs["PA"])
         dA2, e2 = dA.view(-1, H), e.view(-1, D)
         torch.mm(e2, p["W_out"], out=dA2)  # E_t = e_t W_out, made dA in place by the backward loop

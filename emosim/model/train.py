@@ -227,17 +227,21 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
     xm = np.zeros((tc.interval_frames, len(i), x0.shape[1]))
     xm[0] = (1 - w) * x0[i] + w * x0[j]
     xm = torch.from_numpy(xm).to(net.dtype)
-    Y = net.forward(xm, rho, alpha=1.0).Y.double().numpy()  # (T - 1, rollouts, D)
-    seg = Y[tc.interval_skip:]
-    n = seg.shape[0]
-    mean = seg.mean(0)
-    std = np.sqrt(((seg - mean) ** 2).mean(0) + 1e-12)  # smooth at 0: d std / d seg = (seg - mean) / (n std)
     mu_t, sd_t = (1 - w) * mu[i] + w * mu[j], (1 - w) * sd[i] + w * sd[j]
-    cost = 0.5 * tc.interval_prior * float(((mean - mu_t) ** 2 + (std - sd_t) ** 2).sum())
-    g = np.zeros_like(Y)  # dC/dY
-    g[tc.interval_skip:] = tc.interval_prior * ((mean - mu_t) / n + (std - sd_t) * (seg - mean) / (n * std))
-    # d/dY of 1/2 sum (Y - target)^2 is Y - target: a pseudo-target hands dC/dY to the BPTT kernel.
-    _, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, loss="sum", target=torch.from_numpy(Y - g).to(net.dtype))
+    skip = tc.interval_skip
+
+    def moments_cost(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-rollout cost and dC/dY of the predictions Y (T - 1, rollouts, D)."""
+        seg = Y[skip:]
+        n = seg.shape[0]
+        mean = seg.mean(0)
+        std = np.sqrt(((seg - mean) ** 2).mean(0) + 1e-12)  # smooth at 0: d std / d seg = (seg - mean) / (n std)
+        per = 0.5 * tc.interval_prior * ((mean - mu_t) ** 2 + (std - sd_t) ** 2).sum(1)
+        g = np.zeros_like(Y)
+        g[skip:] = tc.interval_prior * ((mean - mu_t) / n + (std - sd_t) * (seg - mean) / (n * std))
+        return per, g
+
+    cost, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, output_grad=moments_cost)
     return cost, grads
 
 
