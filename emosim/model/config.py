@@ -75,6 +75,18 @@ Case 2 train in seconds to a minute on 2 cores:
   windows of 20 s takes, and noise fed into the closed loop when
   generating. What also helped walks was where generation starts (see
   `generate.start_features`);
+* tried with the interval prior for the stand midpoints and dropped (seeds
+  0-4, stand midpoints between their parents on >= 2 of 3 features, of 50;
+  the preset scored 38 in the same session): 1600 epochs (33), 1600 epochs
+  with the closed-loop ramp over 800 (36), each feature's rms change per
+  step as a third statistic of the prior (weight 1: 34, 4: 37), the circle
+  PB init (30; walks 45 against 50), and a noise-driven closed loop, noise
+  of std 0.1 or 0.3 added to every fed-back frame of the prior's rollouts
+  and of generation (33, 36). The noise did stop the quiet stands freezing
+  (a rollout at a fixed point has zero std, and the std term's gradient
+  vanishes there, so the prior cannot restart it), but then they moved
+  2-4x their training arm swing, and the midpoints still more than both
+  parents;
 * a spread prior on the emotion PBs (`pb_repel` 0.3: rho also descends
   0.3 sum_{i<j} 1 / |pb_i - pb_j|^2; the weights do not see it), so two
   emotions' PBs cannot drift onto each other: with it Case 2 accuracy over

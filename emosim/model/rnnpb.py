@@ -22,7 +22,11 @@ Speed: the two sequential loops are compiled with numba (a BLAS call plus
 one fused element-wise pass per step; float32 uses a vectorised rational tanh
 accurate to ~3e-7), the large products run on torch's BLAS into reused
 buffers, and every other pass over the data is fused into those loops.
-bench/rnnpb.py measures it against torch's nn.RNN + autograd.
+bench/rnnpb.py measures it against torch's nn.RNN + autograd. Measured
+and not taken: hand-written numba loops for the (10, 100) x (100, 100)
+step (5.2-7.4 us against BLAS's 1.7 us), and the recurrence split over two
+threads by halves of the batch (1.6 -> 1.5 ms per forward loop: a 5-row
+step costs BLAS about as much as a 10-row one).
 """
 
 from __future__ import annotations
