@@ -144,3 +144,33 @@ def test_output_grad_hook_gives_the_squared_error_path(alpha, dtype):
     assert torch.allclose(per_h, per, **tol) and torch.allclose(drho_h, drho, **tol)
     for name in PARAM_NAMES:
         assert torch.allclose(grads_h[name], grads[name], **tol), name
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.5, 1.0])
+def test_bptt_decay_is_autograd_with_damped_backward_paths(alpha):
+    """bptt_decay g scales the gradient carried one step back (through h_{t-1} and the fed-back
+    y_{t-1}) by g: the same as autograd on a forward whose recurrent inputs pass g of their gradient."""
+    g = torch.Generator().manual_seed(4)
+    T, B, D, H, decay = 8, 3, 4, 5, 0.8
+    net = RNNPB(D, hidden=H, pb_size=2, seed=2, dtype=torch.float64)
+    net.params["c"] += 0.1 * torch.randn(D, generator=g, dtype=torch.float64)
+    x = torch.randn(T, B, D, generator=g, dtype=torch.float64)
+    rho = torch.randn(B, 2, generator=g, dtype=torch.float64)
+    cost, grads, drho, _ = net.loss_and_grads(x, rho, alpha, loss="sum", bptt_decay=decay)
+
+    W = {k: v.clone().requires_grad_(True) for k, v in net.params.items()}
+    r = rho.clone().requires_grad_(True)
+    damp = lambda v: decay * v + (1.0 - decay) * v.detach()  # noqa: E731 - value v, gradient decay * grad
+    pb, h, y, ref = torch.sigmoid(r), torch.zeros(B, H, dtype=torch.float64), None, 0.0
+    for t in range(T - 1):
+        u = x[0] if t == 0 else (1 - alpha) * x[t] + alpha * damp(y)
+        h = torch.tanh(u @ W["W_in"].T + pb @ W["W_pb"].T + W["b"] + damp(h) @ W["W_hh"].T)
+        y = h @ W["W_out"].T + W["c"]
+        ref = ref + 0.5 * ((y - x[t + 1]) ** 2).sum()
+    ref.backward()
+    assert cost == pytest.approx(float(ref.detach()), rel=1e-12)
+    assert torch.allclose(drho, r.grad, rtol=1e-9, atol=1e-12)
+    for name in PARAM_NAMES:
+        assert torch.allclose(grads[name], W[name].grad, rtol=1e-9, atol=1e-12), name
+    exact = net.loss_and_grads(x, rho, alpha, loss="sum")[1]
+    assert not torch.allclose(exact["W_hh"], grads["W_hh"])  # the decay does change the gradient

@@ -39,6 +39,12 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     walk = report["behaviours"]["walk"]
     assert len(walk["midpoints"]) == 10 and len(walk["closed_loop"]) == 5
     assert all(m["n_between"] in (0, 1, 2, 3) for m in walk["midpoints"].values())
+    assert walk["midpoints_failing"] == sorted(n for n, m in walk["midpoints"].items() if m["n_between"] < 2)
+    assert walk["midpoints_between_ge2"] == 10 - len(walk["midpoints_failing"])
+    # beside each midpoint, the same check on the data's own blend of the two emotions
+    assert all(0 <= m["data_interval_takes_between_ge2"] <= 10 for m in walk["midpoints"].values())
+    assert walk["data_interval_failing"] == sorted(n for n, m in walk["midpoints"].items()
+                                                   if not m["data_interval_expected_ge2"])
     assert len(list((tmp_path / "generated").glob("walk_*.npz"))) == 15
     long = walk["closed_loop_long"]
     assert all(len(r["motion_energy_mps"]["generated_by_second"]) == 2 for r in long.values())

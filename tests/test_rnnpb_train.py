@@ -191,3 +191,8 @@ def test_interval_prior_option():
         p.with_(interval_frames=10, interval_skip=9)
     with pytest.raises(ConfigError, match="interval_prior"):
         p.with_(interval_prior=-1.0)
+    damped = train(clips, p.with_(interval_prior=100.0, interval_decay=0.5)).model
+    assert not torch.equal(damped.net.params["W_hh"], on.net.params["W_hh"])  # fast()'s own decay is not 0.5
+    for bad in (0.0, 1.5):
+        with pytest.raises(ConfigError, match="interval_decay"):
+            p.with_(interval_decay=bad)

@@ -270,9 +270,16 @@ def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str
         entry["still_by_end_of_long"] = [n for n, r in entry["closed_loop_long"].items()
                                          if r["energy_last_second_ratio"] < 0.2]
         mids = midpoint_report(model, duration_s, out_fps=fps)
+        # the same check on the data's own interval emotions: a pair the generator's blend fails, the net may too
+        truth = interval_truth_report(beh, subject=subject, duration_s=duration_s, fps=fps)["pairs"]
+        for name, m in mids.items():
+            m["data_interval_expected_ge2"] = truth[name]["expected_ge2"]
+            m["data_interval_takes_between_ge2"] = truth[name]["takes_between_ge2"]
         entry["midpoints"] = mids
         entry["midpoint_warmup_s"] = 1.0  # midpoint_report's default: the transient is not measured
         entry["midpoints_between_ge2"] = int(sum(m["n_between"] >= 2 for m in mids.values()))
+        entry["midpoints_failing"] = sorted(n for n, m in mids.items() if m["n_between"] < 2)
+        entry["data_interval_failing"] = sorted(n for n, t in truth.items() if not t["expected_ge2"])
         for name, pb in pb_targets(model, "trained") + pb_targets(model, "midpoints"):
             generate(model, pb, duration_s, out_fps=fps).replace(take=0).save(out / "generated" / f"{beh}_{name}.npz")
         report["behaviours"][beh] = entry
@@ -445,7 +452,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if args.case == "case1":
         rep = case1(args.out, preset, progress=True)
         summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
-                                         "still_by_end_of_long")}
+                                         "midpoints_failing", "data_interval_failing", "still_by_end_of_long")}
                    for b, e in rep["behaviours"].items()}
     elif args.case == "interval-truth":
         rep = {b: interval_truth_report(b) for b in ("stand", "walk")}

@@ -29,37 +29,51 @@ Case 2 train in seconds to a minute on 2 cores:
   training (`pb_noise`, off here) smooths the PB -> motion map a little
   more (walk midpoints 9, 8, 9, 7, 9 of 10 with 0.05) but makes the net
   less sensitive to the PB and unseen-take recognition fell to 0.77;
-* an interval prior (`interval_prior` 100, `interval_cap` 2; the paper has
-  none): every epoch from `alpha_start` on, each pair of emotions is
-  generated in closed loop at a random point 25-75% of the way between their
-  PBs, and each emotion at its own PB, for 4 s; past the first second, each
-  rollout's per-feature mean and std over time are pulled towards the same
-  blend of the two emotions' training means and stds (an emotion's own, at
-  its own PB). Its gradient reaches the weights, not the PBs, and is scaled
-  down to at most twice the data gradient's norm (uncapped, the closed-loop
-  BPTT now and then swamped the data term and the fit fell apart). The time
-  mean of the root velocity is the walking speed, the mean pose carries the
-  head pitch and the hands' std is their swing, so this asks that a PB
-  between two emotions moves between them. The point is drawn anew each
-  epoch, so the exact midpoint is one of a continuum of trained points,
-  nothing special. Measured, synthetic data, seeds 0-9, with vs without it:
-  - Case 1 walk midpoints between their parents on >= 2 of 3 features:
-    100/100 vs 85/100.
+* an interval prior (`interval_prior` 100, `interval_cap` 2,
+  `interval_decay` 0.97; the paper has none): every epoch from
+  `alpha_start` on, each pair of emotions is generated in closed loop at a
+  random point 25-75% of the way between their PBs, and each emotion at its
+  own PB, for 4 s; past the first second, each rollout's per-feature mean
+  and std over time are pulled towards the same blend of the two emotions'
+  training means and stds (an emotion's own, at its own PB). Its gradient
+  reaches the weights, not the PBs, and is scaled down to at most twice the
+  data gradient's norm (uncapped, the closed-loop BPTT now and then swamped
+  the data term and the fit fell apart). The time mean of the root velocity
+  is the walking speed, the mean pose carries the head pitch and the hands'
+  std is their swing, so this asks that a PB between two emotions moves
+  between them. The point is drawn anew each epoch, so the exact midpoint
+  is one of a continuum of trained points, nothing special.
+  The prior's BPTT is damped (`interval_decay`): each step back passes on
+  0.97 of the gradient. With the exact gradient, its norm through the 4 s
+  rollouts jumped between 5e4 and 9e6 from one epoch to the next and the
+  prior's cost did not fall (stand net, seed 0: 5e3-6e4 over epochs
+  50-800); damped by 0.9 it fell from 6e4 to 3e3, and the data loss ended
+  lower too (2.1e3 against 3.7e3).
+  Measured, synthetic data, one thread; midpoints between their parents on
+  >= 2 of 3 features, of 10 per seed:
+  - Stand midpoints, seeds 0-19: 152/200 (decay 0.97), 164/200 (0.95),
+    138/200 (exact gradient); seeds 0-9 without the prior: 47/100. Decay
+    0.9 and 0.93 on seeds 0-4: 37 and 41 of 50 (0.95: 43, 0.97: 41).
+  - Walk midpoints, seeds 0-19: 200/200 (0.97), 198/200 (0.95), 200/200
+    (exact); seeds 0-9 without the prior: 85/100. 0.97 is the setting that
+    keeps every walk midpoint.
   - Each trained PB's generated walk, error of each feature against its
     training clips in units of that feature's spread across the five
-    emotions: 0.02-0.15 both ways.
-  - Stand midpoints: 70/100 vs 47/100.
-  - Case 2 unseen-take accuracy: 1.0 on nine seeds and 0.967 on one, vs
-    mean 0.963.
-  - Bandai (real walks), seeds 0-2: leave-one-content-out recognition 0.60,
-    0.65, 0.80 vs 0.70, 0.65, 0.75; generation midpoints 9, 9, 9 of 10 vs
-    8, 7, 7.
-  With cap 1 (measured before the prior's gradient skipped a float32
-  round trip): walks 100/100, but stands 53/100 and Case 2 mean 0.993.
-  With cap 2, the quiet stands (sadness, pride) either stop or keep moving
-  at 6-9x their training motion in the tenth second of a 10 s stand.
-  Training takes about twice as long: a Case 1 walk net 8-9 s instead of
-  4 s, two runs sharing the 2 cores;
+    emotions (seeds 0-2): 0.02-0.07 (0.02-0.15 exact and without the prior).
+  - Case 2 unseen-take accuracy (takes 2-7), seeds 0-9: 1.0 on all ten
+    (exact: nine, 0.967 on one; without the prior: mean 0.963).
+  - Bandai (real walks), seeds 0-2: leave-one-content-out recognition 0.70,
+    0.65, 0.65 and generation midpoints 10, 10, 10 of 10 (exact: 0.60,
+    0.65, 0.80 and 9, 9, 9; without the prior: 0.70, 0.65, 0.75 and 8, 7, 7).
+  The stand midpoints that still fail are mostly those of the pairs whose
+  true interval emotion fails the same check in the synthetic data itself
+  (`case_studies.interval_truth_report`: fear+pride fails in expectation;
+  sadness+fear, sadness+pride and joy+anger pass on only 5-7 of 10 takes).
+  With cap 1 (exact gradient): walks 100/100, but stands 53/100. The quiet
+  stands (sadness, pride) still either stop or keep moving at 3-9x their
+  training motion in the tenth second of a 10 s stand.
+  Training takes about twice as long as without the prior: a Case 1 walk
+  net 7-9 s instead of 4 s;
 * tried for the Case 1 midpoints before the interval prior and dropped (walk
   and stand midpoints between their parents, seeds 0-3 or 0-4, no better
   than the preset without the prior):
@@ -75,9 +89,9 @@ Case 2 train in seconds to a minute on 2 cores:
   windows of 20 s takes, and noise fed into the closed loop when
   generating. What also helped walks was where generation starts (see
   `generate.start_features`);
-* tried with the interval prior for the stand midpoints and dropped (seeds
-  0-4, stand midpoints between their parents on >= 2 of 3 features, of 50;
-  the preset scored 38 in the same session): 1600 epochs (33), 1600 epochs
+* tried with the interval prior (exact gradient, before `interval_decay`)
+  for the stand midpoints and dropped (seeds 0-4, stand midpoints between
+  their parents on >= 2 of 3 features, of 50; the preset scored 38 then): 1600 epochs (33), 1600 epochs
   with the closed-loop ramp over 800 (36), each feature's rms change per
   step as a third statistic of the prior (weight 1: 34, 4: 37), the circle
   PB init (30; walks 45 against 50), and a noise-driven closed loop, noise
@@ -203,6 +217,12 @@ class TrainConfig:
         interval_cap: the prior's gradient norm is at most this times the data
             gradient's each epoch (0 = no cap): uncapped, closed-loop BPTT
             through the rollouts now and then swamped the data term.
+        interval_decay: the prior's BPTT carries a fraction `interval_decay`
+            of the gradient from each step to the one before (1 = exact
+            gradient; `RNNPB.loss_and_grads(bptt_decay=)`): through long
+            closed-loop rollouts the exact gradient's norm jumped by two
+            orders of magnitude between epochs and the prior's cost did not
+            fall; damped, it does.
         seed: seed of the weight init (and of the input noise).
     """
 
@@ -233,6 +253,7 @@ class TrainConfig:
     interval_frames: int = 120
     interval_skip: int = 30
     interval_cap: float = 1.0
+    interval_decay: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -246,6 +267,8 @@ class TrainConfig:
             raise ConfigError(f"unknown pb_rule {self.pb_rule!r}; expected paper or adam")
         if self.pb_init not in ("circle", "features"):
             raise ConfigError(f"unknown pb_init {self.pb_init!r}; expected circle or features")
+        if not (0.0 < self.interval_decay <= 1.0):
+            raise ConfigError(f"interval_decay={self.interval_decay}: expected a value in (0, 1]")
         if self.interval_prior < 0 or self.interval_cap < 0:
             raise ConfigError(f"interval_prior={self.interval_prior}, interval_cap={self.interval_cap}: expected values >= 0")
         if not (0 <= self.interval_skip < self.interval_frames - 2):
@@ -355,7 +378,8 @@ def fast() -> Preset:
         train=TrainConfig(epochs=800, loss="sum", weight_rule="adam", adam_lr=1e-3, pb_rule="adam", pb_lr=0.01,
                           pb_per="emotion", m_gamma=0.001, pb_init="features", pb_init_radius=4.0,
                           pb_repel=0.3, alpha_max=0.8, alpha_start=50,
-                          alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=2.0),
+                          alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=2.0,
+                          interval_decay=0.97),
         recognition=RecognitionConfig(gamma=1e-3, window=150, burn_in=0, threshold=1e-4, patience=100,
                                       max_iterations=600, init="best", alpha=0.8, stream_window=60,
                                       stream_iterations=1),

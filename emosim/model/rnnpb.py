@@ -447,6 +447,7 @@ class RNNPB:
                        mask: torch.Tensor | None = None, weights: bool = True,
                        target: torch.Tensor | None = None,
                        output_grad: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+                       bptt_decay: float = 1.0,
                        ) -> tuple[float, dict[str, torch.Tensor] | None, torch.Tensor, torch.Tensor]:
         """Cost and its exact gradients by BPTT.
 
@@ -464,6 +465,11 @@ class RNNPB:
                 error (target, mask and loss are then unused): called with
                 the predictions Y (T-1, B, D) as a float64 array, it returns
                 (per-sequence cost (B,), dC/dY (T-1, B, D)); BPTT runs from there.
+            bptt_decay: fraction of the gradient carried from each step to the
+                one before, through h_{t-1} and the fed-back y_{t-1} (1 = the
+                exact gradient). Below 1 the gradient is damped BPTT: what
+                autograd gives when each recurrent input passes on only that
+                fraction of its gradient (long closed-loop rollouts explode).
         Returns:
             (cost, weight grads dict or None, dC/drho (B, P), per-sequence cost (B,)).
         """
@@ -493,6 +499,8 @@ class RNNPB:
         dA2, e2 = dA.view(-1, H), e.view(-1, D)
         torch.mm(e2, p["W_out"], out=dA2)  # E_t = e_t W_out, made dA in place by the backward loop
         M = (p["W_hh"] + alpha * (p["W_in"] @ p["W_out"]) if alpha else p["W_hh"]).contiguous()
+        if bptt_decay != 1.0:
+            M = M * bptt_decay
         dsum_np = np.empty((B, H))
         _recur_backward(bufs["PA"], M.numpy(), bufs["Hs"], dsum_np)
         dsum = torch.from_numpy(dsum_np).to(self.dtype)  # sum_t dA_t per sequence
@@ -501,7 +509,7 @@ class RNNPB:
         if weights:
             if alpha:
                 # G_t = e_t + alpha W_in^T dA_{t+1}: the prediction also feeds the next input.
-                e2[:-B].addmm_(dA2[B:], p["W_in"], alpha=alpha)
+                e2[:-B].addmm_(dA2[B:], p["W_in"], alpha=alpha * bptt_decay)
                 c_grad = e2.sum(0)
             else:
                 c_grad = torch.from_numpy(csum.sum(0)).to(self.dtype)

@@ -241,7 +241,7 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
         g[skip:] = tc.interval_prior * ((mean - mu_t) / n + (std - sd_t) * (seg - mean) / (n * std))
         return per, g
 
-    cost, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, output_grad=moments_cost)
+    cost, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, output_grad=moments_cost, bptt_decay=tc.interval_decay)
     return cost, grads
 
 
