@@ -69,7 +69,8 @@ Case 2 train in seconds to a minute on 2 cores:
   true interval emotion fails the same check in the synthetic data itself
   (`case_studies.interval_truth_report`: fear+pride fails in expectation;
   sadness+fear, sadness+pride and joy+anger pass on only 5-7 of 10 takes).
-  With cap 1 (exact gradient): walks 100/100, but stands 53/100. The quiet
+  With cap 1 (exact gradient, an earlier version of the prior): walks
+  100/100, but stands 53/100. The quiet
   stands (sadness, pride) still either stop or keep moving at 3-9x their
   training motion in the tenth second of a 10 s stand.
   Training takes about twice as long as without the prior: a Case 1 walk
@@ -91,10 +92,11 @@ Case 2 train in seconds to a minute on 2 cores:
   `generate.start_features`);
 * tried with the interval prior (exact gradient, before `interval_decay`)
   for the stand midpoints and dropped (seeds 0-4, stand midpoints between
-  their parents on >= 2 of 3 features, of 50; the preset scored 38 then): 1600 epochs (33), 1600 epochs
-  with the closed-loop ramp over 800 (36), each feature's rms change per
-  step as a third statistic of the prior (weight 1: 34, 4: 37), the circle
-  PB init (30; walks 45 against 50), and a noise-driven closed loop, noise
+  their parents on >= 2 of 3 features, of 50; the preset scored 38 then):
+  1600 epochs (33), 1600 epochs with the closed-loop ramp over 800 (36),
+  each feature's rms change per step as a third statistic of the prior
+  (weight 1: 34, 4: 37), the circle PB init (30; walks 45 against 50), a
+  cap of 4 with decay 0.95 (36), and a noise-driven closed loop, noise
   of std 0.1 or 0.3 added to every fed-back frame of the prior's rollouts
   and of generation (33, 36). The noise did stop the quiet stands freezing
   (a rollout at a fixed point has zero std, and the std term's gradient

@@ -204,13 +204,15 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
     speed, the mean pose holds the head pitch, and the hands' std is their
     swing, so this asks that a PB between two emotions moves between them,
     and that each emotion's own closed loop keeps its training statistics.
+    The gradient is damped BPTT when `tc.interval_decay` < 1 (each step back
+    passes on that fraction; exact at 1).
 
     Args:
         net: the network (weights are read, not changed).
         pb: (E, P) emotion PBs (the gradient does not reach them).
         x0: (E, D) each emotion's first training frame.
         mu, sd: (E, D) each emotion's feature means and stds over time.
-        tc: the training settings (interval_prior, interval_frames, interval_skip).
+        tc: the training settings (interval_prior, interval_frames, interval_skip, interval_decay).
         gen: the generator of the fractions s.
     Returns:
         (cost, gradients by weight name); (0.0, {}) with fewer than two emotions.
