@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from emosim.constants import JOINT_INDEX, NUM_JOINTS, ROOT_JOINT, view_index
+from emosim.constants import JOINT_INDEX, ROOT_JOINT, view_index
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_length_cv, heading_vectors
 from emosim.errors import DataError

@@ -29,8 +29,7 @@ from emosim.evaluate.self_collision import SelfCollisionProbe
 from emosim.io import atomic_write_json, atomic_write_text
 from emosim.errors import SimulationError
 from emosim.sim import Rollout, TrackConfig, track_arrays
-from emosim.sim.tracker import same_humanoid
-from emosim.sim.tracker import model_and_spec
+from emosim.sim.tracker import model_and_spec, same_humanoid
 
 __all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_markdown", "write_reports"]
 

@@ -164,6 +164,11 @@ def _adam_step(g: torch.Tensor, m: torch.Tensor, v: torch.Tensor, step: int, lr:
     return lr * (m / (1 - b1 ** step)) / ((v / (1 - b2 ** step)).sqrt() + eps)
 
 
+def _grad_norm(grads: dict[str, torch.Tensor]) -> float:
+    """Euclidean norm of all gradient tensors together."""
+    return math.sqrt(sum(float((g * g).sum()) for g in grads.values()))
+
+
 def _repel_grad(rho: torch.Tensor, weight: float) -> torch.Tensor:
     """d/drho of weight * sum_{i<j} 1 / (|pb_i - pb_j|^2 + 1e-4), pb = sigmoid(rho) (the spread prior)."""
     pb = torch.sigmoid(rho)
@@ -366,8 +371,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
             emo_pb = np.stack([pb_rows[emotion_of == k].mean(0) for k in range(len(emo_names))])
             _, g_int = interval_prior_grads(net, emo_pb, emo_x0, emo_mu, emo_sd, tc, interval_gen)
             if g_int and tc.interval_cap > 0:  # the prior may not outweigh the data
-                n_data = math.sqrt(sum(float((g * g).sum()) for g in grads.values()))
-                n_int = math.sqrt(sum(float((g * g).sum()) for g in g_int.values()))
+                n_data = _grad_norm(grads)
+                n_int = _grad_norm(g_int)
                 if n_int > tc.interval_cap * n_data:
                     g_int = {k: g * (tc.interval_cap * n_data / n_int) for k, g in g_int.items()}
             if g_int:
@@ -377,7 +382,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         if not math.isfinite(cost):
             raise ModelError(f"training diverged at epoch {epoch} (cost {cost}); lower the learning rate")
         if tc.grad_clip > 0:
-            norm = math.sqrt(sum(float((g * g).sum()) for g in grads.values()))
+            norm = _grad_norm(grads)
             if norm > tc.grad_clip:
                 grads = {k: g * (tc.grad_clip / norm) for k, g in grads.items()}
         # ---- weights
