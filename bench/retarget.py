@@ -32,7 +32,7 @@ from emosim.constants import FOOT_INDICES, HUMANOID_JOINTS, NUM_JOINTS  # noqa: 
 from emosim.data.clip import Clip  # noqa: E402
 from emosim.data.synth import synth_clip  # noqa: E402
 from retarget import RetargetConfig, joint_jitter, load_joint_map, retarget  # noqa: E402
-from retarget.pipeline import stance_skate_mps  # noqa: E402
+from emosim.contact import skate_mps  # noqa: E402
 from retarget.solve import sole_points  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -83,8 +83,8 @@ def _figures(model: mujoco.MjModel, qpos: np.ndarray, targets_m: np.ndarray, con
              seconds: float) -> dict:
     """The same figures for any qpos track, measured the same way (FK through MuJoCo).
 
-    foot_skate_mps: mean horizontal speed of the Foot / Toe keypoints over consecutive
-    frames in which the clip has that point in stance.
+    foot_skate_mps_mean: emosim.contact.skate_mps of the Foot / Toe keypoints over consecutive
+    frames in which the clip has that point in stance; penetration_mm_max: deepest sole point.
     """
     from emosim.humanoid import keypoint_site_ids
 
@@ -105,9 +105,9 @@ def _figures(model: mujoco.MjModel, qpos: np.ndarray, targets_m: np.ndarray, con
         "frames_per_s": T / seconds,
         "mean_error_mm": float(err.mean() * 1000),
         "max_error_mm": float(err.max() * 1000),
-        "jitter": joint_jitter(qpos[:, 7:7 + len(HUMANOID_JOINTS)], fps),
-        "foot_skate_mps": stance_skate_mps(sites[:, list(FOOT_INDICES)], contacts, fps),
-        "penetration_mm": float(max(0.0, -sole_z.min()) * 1000),
+        "jitter_rad_s2_mean": joint_jitter(qpos[:, 7:7 + len(HUMANOID_JOINTS)], fps),
+        "foot_skate_mps_mean": skate_mps(sites[:, list(FOOT_INDICES)], contacts, fps),
+        "penetration_mm_max": float(max(0.0, -sole_z.min()) * 1000),
     }
 
 
@@ -125,7 +125,7 @@ def bench_clip(clip: Clip, config: RetargetConfig) -> dict:
     ratios = {
         "speedup": ours["frames_per_s"] / base["frames_per_s"],
         "mean_error_ratio": ours["mean_error_mm"] / base["mean_error_mm"],
-        "jitter_ratio": ours["jitter"] / max(base["jitter"], 1e-12),
+        "jitter_ratio": ours["jitter_rad_s2_mean"] / max(base["jitter_rad_s2_mean"], 1e-12),
     }
     return {"clip": clip.source, "frames": clip.n_frames, "fps": clip.fps, "ours": ours, "mink": base, "ratios": ratios}
 
@@ -152,8 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{Path(res['clip']).name or 'synth'}: {res['frames']} frames @ {res['fps']:.0f} fps")
         for name, f in (("ours", o), ("mink", b)):
             print(f"  {name:5s} {f['frames_per_s']:8.1f} frames/s  error mean {f['mean_error_mm']:6.2f} mm  "
-                  f"max {f['max_error_mm']:6.1f} mm  jitter {f['jitter']:8.1f} rad/s^2  "
-                  f"skate {f['foot_skate_mps']:.3f} m/s  penetration {f['penetration_mm']:.1f} mm")
+                  f"max {f['max_error_mm']:6.1f} mm  jitter {f['jitter_rad_s2_mean']:8.1f} rad/s^2  "
+                  f"skate {f['foot_skate_mps_mean']:.3f} m/s  penetration (max) {f['penetration_mm_max']:.1f} mm")
         print(f"  ratios: speed x{r['speedup']:.1f}, error x{r['mean_error_ratio']:.2f}, jitter x{r['jitter_ratio']:.2f}")
     if args.json is not None:
         from emosim.io import atomic_write_json

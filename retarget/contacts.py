@@ -36,5 +36,5 @@ def detect_stance(clip: Clip, height_tol_m: float = 0.03, speed_tol_mps: float =
     moves slower than `speed_tol_mps` horizontally (emosim.data.metrics.foot_contacts),
     for at least `min_frames` frames in a row.
     """
-    flags = foot_contacts(clip, height_tol_m=height_tol_m, speed_tol_mps=speed_tol_mps if clip.n_frames > 1 else None)
+    flags = foot_contacts(clip, height_tol_m=height_tol_m, speed_tol_mps=speed_tol_mps)
     return drop_short_runs(flags, min_frames)

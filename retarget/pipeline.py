@@ -9,6 +9,7 @@ import numpy as np
 
 from emosim.constants import BONES, FOOT_INDICES, HUMANOID_KEYPOINT_SITES, JOINT_NAMES, UPPER_BODY_JOINTS
 from emosim.data.clip import Clip
+from emosim.contact import skate_mps
 from emosim.data.metrics import foot_skate_mps
 from emosim.errors import RetargetError
 from retarget.calibrate import calibrate
@@ -19,7 +20,7 @@ from retarget.joint_map import JointMap, load_joint_map
 from retarget.reference import Reference
 from retarget.solve import solve_sequence
 
-__all__ = ["retarget", "evaluate", "finite_difference_qvel", "joint_jitter", "stance_skate_mps"]
+__all__ = ["retarget", "evaluate", "finite_difference_qvel", "joint_jitter"]
 
 
 def joint_jitter(hinge_rad: np.ndarray, fps: float) -> float:
@@ -28,17 +29,6 @@ def joint_jitter(hinge_rad: np.ndarray, fps: float) -> float:
         return 0.0
     acc = (hinge_rad[2:] - 2 * hinge_rad[1:-1] + hinge_rad[:-2]) * float(fps) ** 2
     return float(np.abs(acc).mean())
-
-
-def stance_skate_mps(points_m: np.ndarray, contacts: np.ndarray, fps: float) -> float:
-    """Mean horizontal speed (m/s) of (T, 4, 3) foot points over frame pairs where both are in stance."""
-    if points_m.shape[0] < 2:
-        return 0.0
-    pair = contacts[1:] & contacts[:-1]
-    if not pair.any():
-        return 0.0
-    v = np.linalg.norm(np.diff(points_m[..., :2], axis=0), axis=-1) * float(fps)
-    return float(v[pair].mean())
 
 
 def _pick_map(clip: Clip, config: RetargetConfig) -> JointMap:
@@ -102,15 +92,14 @@ def evaluate(reference: Reference, model: mujoco.MjModel | None = None) -> dict[
     """Quality figures of a reference.
 
     Returns a JSON-ready dict: frames, mean_error_mm (mean over frames and joints),
-    max_error_mm (worst joint in any frame), p95_error_mm, jitter (mean |hinge acceleration|,
-    rad/s^2), foot_skate_mps (mean horizontal speed of the humanoid's contact points, heel
-    edge and toe, over consecutive stance frames; the stance flags come from the clip),
-    keypoint_skate_mps (the same on the Foot / Toe keypoints, which also move when the
-    foot rolls about its heel), target_foot_skate_mps (that on the clip's own Foot / Toe
-    points), height_skate_mps (emosim.data.metrics.foot_skate_mps
-    of the humanoid: contact by height alone, so it also counts heel strike and toe-off),
-    penetration_mm (deepest sole corner below the floor), joints_out_of_range (count of hinge
-    values outside their range).
+    max_error_mm (worst joint in any frame), p95_error_mm, jitter_rad_s2_mean (mean |hinge
+    acceleration|), the skates (emosim.contact.skate_mps over consecutive stance frames, the
+    stance flags from the clip): foot_skate_mps_mean of the humanoid's contact points (heel
+    edge and toe), keypoint_skate_mps_mean of its Foot / Toe keypoints (which also move when the
+    foot rolls about its heel), target_foot_skate_mps_mean of the clip's own Foot / Toe points,
+    height_skate_mps_mean (emosim.data.metrics.foot_skate_mps of the humanoid: contact by height
+    alone, so it also counts heel strike and toe-off); penetration_mm_max (deepest sole corner
+    below the floor), joints_out_of_range (count of hinge values outside their range).
     """
     model = model if model is not None else reference.model()
     names = JOINT_NAMES if reference.view == "full" else UPPER_BODY_JOINTS
@@ -125,14 +114,14 @@ def evaluate(reference: Reference, model: mujoco.MjModel | None = None) -> dict[
         "mean_error_mm": float(per_joint.mean() * 1000),
         "max_error_mm": float(per_joint.max() * 1000),
         "p95_error_mm": float(np.percentile(per_joint, 95) * 1000),
-        "jitter": joint_jitter(reference.hinge_qpos, fps),
-        "foot_skate_mps": stance_skate_mps(reference.contact_points_m, reference.contacts, fps),
-        "keypoint_skate_mps": stance_skate_mps(reference.site_positions_m[:, list(FOOT_INDICES)], reference.contacts, fps),
-        "penetration_mm": float(max(0.0, -reference.sole_height_m.min()) * 1000),
+        "jitter_rad_s2_mean": joint_jitter(reference.hinge_qpos, fps),
+        "foot_skate_mps_mean": skate_mps(reference.contact_points_m, reference.contacts, fps),
+        "keypoint_skate_mps_mean": skate_mps(reference.site_positions_m[:, list(FOOT_INDICES)], reference.contacts, fps),
+        "penetration_mm_max": float(max(0.0, -reference.sole_height_m.min()) * 1000),
     }
     if reference.view == "full":
-        out["target_foot_skate_mps"] = stance_skate_mps(reference.target_positions_m[:, list(FOOT_INDICES)], reference.contacts, fps)
-        out["height_skate_mps"] = foot_skate_mps(sites_clip)
+        out["target_foot_skate_mps_mean"] = skate_mps(reference.target_positions_m[:, list(FOOT_INDICES)], reference.contacts, fps)
+        out["height_skate_mps_mean"] = foot_skate_mps(sites_clip)
     rng = model.jnt_range[1:]
     hinge = reference.hinge_qpos
     out["joints_out_of_range"] = int(((hinge < rng[:, 0] - 1e-9) | (hinge > rng[:, 1] + 1e-9)).sum())

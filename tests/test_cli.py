@@ -46,7 +46,7 @@ def test_inspect_json_on_a_clip(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 40 and out["joints"] == 26 and out["emotion"] == "pride"
     assert out["duration_s"] == pytest.approx(39 / 40)
-    for key in ("fps", "behaviour", "bone_length_cv", "mean_speed_mps", "foot_skate_mps"):
+    for key in ("fps", "behaviour", "bone_length_cv", "mean_speed_mps", "foot_skate_mps_mean"):
         assert key in out
 
 

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from emosim.contact import corner_contact_metrics
 from emosim.evaluate import ReportConfig, evaluate_arrays, report_markdown, write_reports
 from emosim.evaluate.metrics import (
     _cone_distance,
-    contact_metrics,
     mpjpe_mm,
     normalised_jerk,
     point_in_hull,
@@ -61,31 +61,38 @@ def test_mpjpe_and_jerk():
 def test_contact_metrics_on_boxes():
     corners = np.zeros((10, 4, 8, 3))
     corners[..., 2] = 0.0
-    m = contact_metrics(corners, 30.0)
-    assert m["foot_skate_cm_s"] == 0 and m["penetration_mm"] == 0 and m["floating_frac"] == 0
+    m = corner_contact_metrics(corners, 30.0)
+    assert m["foot_skate_cm_s_mean"] == 0 and m["penetration_mm_max"] == 0 and m["floating_frac"] == 0
     sliding = corners.copy()
     sliding[..., 0] += (np.arange(10) / 30.0 * 0.5)[:, None, None]  # 0.5 m/s on the floor
-    assert contact_metrics(sliding, 30.0)["foot_skate_cm_s"] == pytest.approx(50.0)
+    assert corner_contact_metrics(sliding, 30.0)["foot_skate_cm_s_mean"] == pytest.approx(50.0)
     sunk = corners.copy()
     sunk[..., 2] -= 0.004
-    assert contact_metrics(sunk, 30.0)["penetration_mm"] == pytest.approx(4.0)
+    sunk[:5, ..., 2] += 0.002  # 2 mm deep in half the frames, 4 mm in the others
+    m = corner_contact_metrics(sunk, 30.0)
+    assert m["penetration_mm_max"] == pytest.approx(4.0) and m["penetration_mm_mean"] == pytest.approx(3.0)
     lifted = corners.copy()
     lifted[..., 2] += 0.1
-    m = contact_metrics(lifted, 30.0)
-    assert m["floating_mm"] == pytest.approx(100.0) and m["floating_frac"] == 1.0
+    m = corner_contact_metrics(lifted, 30.0)
+    assert m["floating_mm_mean"] == pytest.approx(100.0) and m["floating_frac"] == 1.0
 
 
 def test_report_has_every_section(model):
     report = evaluate_arrays(model, _rocking(model, 120), 120.0, name="rock")
     json.dumps(report)  # JSON-ready
     ref = report["reference"]
-    for key in ("foot_skate_cm_s", "penetration_mm", "floating_mm", "com_over_support_frac", "root_residual_force_bw",
-                "joint_limit_violation_frac", "self_collision_frac", "normalised_jerk"):
+    for key in ("foot_skate_cm_s_mean", "penetration_mm_mean", "penetration_mm_max", "floating_mm_mean",
+                "com_over_support_frac", "root_residual_force_bw_mean", "required_residual_bw_mean",
+                "required_residual_bw_max", "feasible_frac", "joint_limit_violation_frac", "self_collision_frac",
+                "normalised_jerk"):
         assert key in ref
-    for key in ("mpjpe_mm", "mpjpe_root_relative_mm", "accel_error_mps2", "time_to_fall_s", "actuator_saturation_frac",
-                "joint_torque_rms_nm", "mechanical_power_w"):
-        assert key in report["pd"]
-    for key in ("residual_force_mean_bw", "residual_force_peak_bw", "residual_torque_mean_bw_m"):
+    for mode in ("balance", "pd", "assist"):
+        for key in ("completed", "stop_reason", "mpjpe_mm", "mpjpe_root_relative_mm", "accel_error_mps2_mean",
+                    "time_to_fall_s", "actuator_saturation_frac", "joint_torque_nm_rms", "mechanical_power_w_mean",
+                    "external_force_bw_mean", "realtime_factor"):
+            assert key in report[mode], (mode, key)
+    assert report["balance"]["external_force_bw_max"] == 0.0 and report["pd"]["external_force_bw_max"] == 0.0
+    for key in ("external_force_bw_max", "external_torque_bw_m_mean"):
         assert key in report["assist"]
 
 
@@ -96,10 +103,13 @@ def test_lifted_feet_score_worse(model):
     cfg = ReportConfig(modes=("assist",), self_collision=False)
     a = evaluate_arrays(model, source, 120.0, name="source", config=cfg)
     b = evaluate_arrays(model, lifted, 120.0, name="lifted", config=cfg)
-    assert b["reference"]["floating_mm"] > a["reference"]["floating_mm"] + 80
+    assert b["reference"]["floating_mm_mean"] > a["reference"]["floating_mm_mean"] + 80
     assert b["reference"]["com_over_support_frac"] < a["reference"]["com_over_support_frac"]
-    assert b["reference"]["root_residual_force_bw"] > a["reference"]["root_residual_force_bw"] + 0.5
-    assert b["assist"]["residual_force_mean_bw"] > a["assist"]["residual_force_mean_bw"] + 0.5
+    assert b["reference"]["root_residual_force_bw_mean"] > a["reference"]["root_residual_force_bw_mean"] + 0.5
+    # Held 10 cm above the floor, the whole weight is outside help, before any simulation.
+    assert b["reference"]["required_residual_bw_mean"] == pytest.approx(1.0, abs=0.05)
+    assert a["reference"]["required_residual_bw_mean"] < 0.01 and a["reference"]["feasible_frac"] == 1.0
+    assert b["assist"]["external_force_bw_mean"] > a["assist"]["external_force_bw_mean"] + 0.5
 
 
 def test_doubled_speed_scores_worse(model):
@@ -107,9 +117,10 @@ def test_doubled_speed_scores_worse(model):
     normal = evaluate_arrays(model, _rocking(model, 240, freq_hz=1.0), 120.0, config=cfg)
     # Speed doubled: the same motion played in half the time.
     fast = evaluate_arrays(model, _rocking(model, 240, freq_hz=2.0), 120.0, config=cfg)
-    assert fast["reference"]["root_residual_force_bw"] > normal["reference"]["root_residual_force_bw"]
-    assert fast["reference"]["foot_skate_cm_s"] > 1.5 * normal["reference"]["foot_skate_cm_s"]
-    assert fast["assist"]["residual_force_mean_bw"] > normal["assist"]["residual_force_mean_bw"]
+    assert fast["reference"]["root_residual_force_bw_mean"] > normal["reference"]["root_residual_force_bw_mean"]
+    assert fast["reference"]["required_residual_bw_mean"] > normal["reference"]["required_residual_bw_mean"]
+    assert fast["reference"]["foot_skate_cm_s_mean"] > 1.5 * normal["reference"]["foot_skate_cm_s_mean"]
+    assert fast["assist"]["external_force_bw_mean"] > normal["assist"]["external_force_bw_mean"]
 
 
 def test_self_collision_is_flagged(model):
@@ -124,7 +135,7 @@ def test_self_collision_is_flagged(model):
         # whichever end of the range swings the thighs into each other
         q[2:, adr] = hi if probe.frame(_with(q[0], adr, hi))[0] else lo
     result = probe.sequence(q)
-    assert result["self_collision_frac"] == pytest.approx(3 / 5) and result["self_collision_max_mm"] > 10
+    assert result["self_collision_frac"] == pytest.approx(3 / 5) and result["self_collision_depth_mm_max"] > 10
 
 
 def _with(qpos, adr, value):
@@ -138,6 +149,6 @@ def test_side_by_side_markdown_and_files(tmp_path, model):
     reports = [evaluate_arrays(model, _rocking(model, 60), 120.0, name=n, config=cfg) for n in ("a", "b")]
     md = report_markdown(reports)
     assert md.splitlines()[0] == "| measure | a | b |"
-    assert any(line.startswith("| reference.floating_mm |") for line in md.splitlines())
+    assert any(line.startswith("| reference.floating_mm_mean |") for line in md.splitlines())
     write_reports(reports, tmp_path / "r.json", tmp_path / "r.md")
     assert json.loads((tmp_path / "r.json").read_text())[1]["name"] == "b"

@@ -93,9 +93,9 @@ def test_inspect_summary_fields():
     pos = np.repeat(_standing_pose()[None], 30, axis=0)
     out = inspect(Clip(pos, fps=30, emotion="fear", behaviour="stand", source="x"))
     for key in ("frames", "fps", "duration_s", "joints", "emotion", "behaviour", "bone_length_cv",
-                "mean_speed_mps", "foot_skate_mps"):
+                "mean_speed_mps", "foot_skate_mps_mean"):
         assert key in out
     assert out["frames"] == 30 and out["joints"] == 26 and out["bone_length_cv"] < 1e-12
     assert out["height_m"] == pytest.approx(1.75)
     upper = inspect(Clip(pos, fps=30).upper())
-    assert upper["joints"] == 9 and upper["foot_skate_mps"] is None
+    assert upper["joints"] == 9 and upper["foot_skate_mps_mean"] is None

@@ -10,11 +10,21 @@ from emosim.cli.main import main
 from emosim.render import video_info
 
 
-def test_track_json(short_reference_path, capsys):
-    assert main(["track", str(short_reference_path), "--mode", "assist", "--json"]) == 0
+_TRACK_KEYS = ("mode", "frames", "frames_simulated", "stop_reason", "fell", "completed", "mpjpe_mm",
+               "mpjpe_root_relative_mm", "external_force_bw_mean", "qp_failures", "realtime_factor")
+
+
+@pytest.mark.parametrize("mode", ["balance", "pd", "assist", "kinematic"])
+def test_track_json_says_the_same_things_in_every_mode(short_reference_path, capsys, mode):
+    assert main(["track", str(short_reference_path), "--mode", mode, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["mode"] == "assist" and out["stop_reason"] == "completed"
+    assert all(key in out for key in _TRACK_KEYS), [k for k in _TRACK_KEYS if k not in out]
+    assert out["mode"] == mode and out["stop_reason"] == "completed" and out["completed"] is True
     assert out["frames_simulated"] == out["frames"] == 31
+    # A stand needs no help: only assist applies outside force, and only balance solves QPs.
+    assert (out["external_force_bw_mean"] > 0) == (mode == "assist")
+    assert out["qp_failures"] == 0 and out["realtime_factor"] > 0
+    assert out["mpjpe_root_relative_mm"] < 40.0
 
 
 def test_evaluate_side_by_side(short_reference_path, tmp_path, capsys):
@@ -25,7 +35,7 @@ def test_evaluate_side_by_side(short_reference_path, tmp_path, capsys):
     reports = json.loads(capsys.readouterr().out)
     assert [r["name"] for r in reports] == ["pride_stand_ref", "pride_stand"]
     for r in reports:
-        assert r["frames"] == 31 and "time_to_fall_s" in r["pd"] and "floating_mm" in r["reference"]
+        assert r["frames"] == 31 and "time_to_fall_s" in r["pd"] and "floating_mm_mean" in r["reference"]
     assert (tmp_path / "REPORT.md").read_text().startswith("| measure | pride_stand_ref | pride_stand |")
 
 

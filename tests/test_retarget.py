@@ -18,7 +18,8 @@ from emosim.data.synth import synth_clip
 from emosim.errors import ConfigError, DataError, RetargetError
 from retarget import Reference, RetargetConfig, TorchKinematics, evaluate, load_joint_map
 from retarget.fk import matrix_to_quat, quat_to_matrix
-from retarget.pipeline import finite_difference_qvel, stance_skate_mps
+from emosim.contact import skate_mps
+from retarget.pipeline import finite_difference_qvel
 
 torch.set_num_threads(1)
 
@@ -178,8 +179,8 @@ def test_synthetic_walk_meets_the_targets(walk_reference):
     assert ref.contacts.shape == (clip.n_frames, 4) and ref.contacts.any()
     assert figures["mean_error_mm"] < 30.0
     assert figures["joints_out_of_range"] == 0
-    assert figures["foot_skate_mps"] < 0.02
-    assert figures["penetration_mm"] < 5.0
+    assert figures["foot_skate_mps_mean"] < 0.02
+    assert figures["penetration_mm_max"] < 5.0
     assert np.all(np.isfinite(ref.qpos)) and np.allclose(np.linalg.norm(ref.qpos[:, 3:7], axis=1), 1.0)
 
 
@@ -194,7 +195,7 @@ def test_whole_sequence_is_smoother_than_frame_by_frame():
     clip = synth_clip("anger", "walk", duration_s=0.4, seed=1)
     smooth = retarget.retarget(clip, config=RetargetConfig.fast())
     per_frame = retarget.retarget(clip, config=RetargetConfig.fast(iterations=0))
-    assert evaluate(smooth)["jitter"] < evaluate(per_frame)["jitter"]
+    assert evaluate(smooth)["jitter_rad_s2_mean"] < evaluate(per_frame)["jitter_rad_s2_mean"]
 
 
 def test_same_clip_same_result():
@@ -210,7 +211,7 @@ def test_upper_body_view_holds_the_legs():
     figures = evaluate(ref)
     legs = [HUMANOID_JOINTS.index(j) for j in load_joint_map("upper").held_joints]
     assert np.all(ref.hinge_qpos[:, legs] == 0.0)
-    assert figures["mean_error_mm"] < 30.0 and figures["penetration_mm"] < 5.0
+    assert figures["mean_error_mm"] < 30.0 and figures["penetration_mm_max"] < 5.0
     up = quat_to_matrix(torch.as_tensor(np.array(ref.qpos[:, 3:7]))).numpy()[:, :, 2]
     assert np.all(up[:, 2] > 0.999)
 
@@ -250,10 +251,10 @@ def test_stance_skate_counts_only_planted_pairs():
     pts = np.zeros((4, 4, 3))
     pts[:, 0, 0] = [0.0, 0.1, 0.2, 0.3]  # moving at 1 m/s at fps 10
     contacts = np.zeros((4, 4), dtype=bool)
-    assert stance_skate_mps(pts, contacts, 10.0) == 0.0
+    assert skate_mps(pts, contacts, 10.0) == 0.0
     contacts[:, 0] = True
     contacts[:, 1] = True  # a still point in contact
-    assert stance_skate_mps(pts, contacts, 10.0) == pytest.approx(0.5)
+    assert skate_mps(pts, contacts, 10.0) == pytest.approx(0.5)
 
 
 # ------------------------------------------------------------------------ CLI
@@ -264,7 +265,7 @@ def test_cli_prints_the_figures(tmp_path, capsys):
     out = tmp_path / "ref.npz"
     assert main(["retarget", str(clip_path), "--out", str(out), "--json", "--fast"]) == 0
     figures = json.loads(capsys.readouterr().out)
-    for key in ("frames", "mean_error_mm", "max_error_mm", "jitter", "foot_skate_mps", "penetration_mm", "frames_per_s"):
+    for key in ("frames", "mean_error_mm", "max_error_mm", "jitter_rad_s2_mean", "foot_skate_mps_mean", "penetration_mm_max", "frames_per_s"):
         assert key in figures
     assert Reference.load(out).n_frames == figures["frames"]
     assert json.loads(out.with_suffix(".json").read_text())["config"]["calibrate"] == "model"
@@ -281,8 +282,8 @@ def test_bandai_walk_meets_the_targets(bandai_dir):
     figures = evaluate(retarget.retarget(clip))
     assert figures["mean_error_mm"] < 30.0
     assert figures["joints_out_of_range"] == 0
-    assert figures["foot_skate_mps"] < 0.02
-    assert figures["penetration_mm"] < 5.0
+    assert figures["foot_skate_mps_mean"] < 0.02
+    assert figures["penetration_mm_max"] < 5.0
 
 
 def test_floor_height_is_calibrated_away():

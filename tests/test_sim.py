@@ -51,13 +51,17 @@ def test_kinematic_mode_is_exact_playback(model):
     assert roll.physics_steps == 0
 
 
-def test_gliding_falls_in_pd_but_not_in_assist_and_needs_help(model):
+def test_gliding_falls_in_pd_and_is_not_tracked_in_assist_though_helped(model):
     q = _gliding(model, 360)
     pd = track_arrays(model, q, fps=120.0, config=TrackConfig(mode="pd"))
     assert pd.fell and pd.stop_reason == "fell" and 0 < pd.time_to_fall_s < 3.0
     assist = track_arrays(model, q, fps=120.0, config=TrackConfig(mode="assist"))
-    assert not assist.fell and assist.stop_reason == "completed" and assist.n_frames == 360
+    assert not assist.fell and assist.n_frames == 360
     assert np.abs(assist.qpos[:, 0] - q[:, 0]).max() < 0.3, "assist keeps the root with the reference"
+    # Dragged by the pelvis, the feet trail on the floor: the pose is not the reference's, and
+    # the rollout says so instead of "completed".
+    assert assist.stop_reason.startswith("lost tracking at ") and not assist.completed
+    assert assist.error_mm(root_relative=True)[-120:].mean() > assist.tracking_threshold_mm
     help_gliding = np.linalg.norm(assist.residual_wrench[:, :3], axis=1).mean() / assist.body_weight_n
     still = track_arrays(model, _standing(model, 360), fps=120.0, config=TrackConfig(mode="assist"))
     help_still = np.linalg.norm(still.residual_wrench[:, :3], axis=1).mean() / still.body_weight_n

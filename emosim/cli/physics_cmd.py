@@ -13,16 +13,22 @@ __all__ = ["register", "load_reference"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the physics commands."""
+    from emosim.sim.config import MODES, PHYSICS_MODES
+
     p = sub.add_parser("track", help="run a reference (or a clip, retargeted first) in MuJoCo physics")
     p.add_argument("motion", type=Path, help="a reference .npz from 'emosim retarget', or any clip file")
-    p.add_argument("--mode", choices=("kinematic", "pd", "assist"), default="pd")
+    p.add_argument("--mode", choices=MODES, default="balance",
+                   help="balance: the balance controller on the humanoid's own actuators (default); pd: position "
+                        "servos only; assist: pd plus a measured pelvis wrench; kinematic: playback")
     p.add_argument("--out", type=Path, default=None, help="write the rollout arrays to this .npz")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=_track)
 
     p = sub.add_parser("evaluate", help="physical plausibility report of one or more motions, side by side")
     p.add_argument("motions", type=Path, nargs="+", help="references (.npz) or clip files")
-    p.add_argument("--modes", default="pd,assist", help="physics modes to run (default pd,assist)")
+    p.add_argument("--modes", default=",".join(PHYSICS_MODES),
+                   help=f"physics modes to run (default {','.join(PHYSICS_MODES)})")
+    p.add_argument("--no-feasibility", action="store_true", help="skip the per-frame contact QP (required residual)")
     p.add_argument("--no-self-collision", action="store_true", help="skip the self-collision probe")
     p.add_argument("--out", type=Path, default=None, help="also write REPORT.json and REPORT.md here (a folder)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a markdown table")
@@ -31,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render a motion to .mp4 or .gif, headless (EGL)")
     p.add_argument("motion", type=Path, help="a reference .npz or any clip file")
     p.add_argument("--out", type=Path, required=True, help="output .mp4 or .gif")
-    p.add_argument("--mode", choices=("kinematic", "pd", "assist"), default="kinematic")
+    p.add_argument("--mode", choices=MODES, default="balance",
+                   help="balance (physics, default), pd, assist, or kinematic playback of the reference")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--ghost", choices=("beside", "over", "none"), default="beside",
@@ -76,24 +83,16 @@ def _caption(reference, clip, mode: str) -> str:
 
 
 def _track(args: argparse.Namespace) -> int:
+    from emosim.evaluate import rollout_summary
     from emosim.sim import TrackConfig, track
 
     reference, _ = load_reference(args.motion)
     roll = track(reference, TrackConfig(mode=args.mode))
     if args.out is not None:
         roll.save(args.out)
-    summary = {
-        "motion": str(args.motion),
-        "mode": roll.mode,
-        "frames": reference.n_frames,
-        "frames_simulated": roll.n_frames,
-        "stop_reason": roll.stop_reason,
-        "fell": roll.fell,
-        "time_to_fall_s": roll.time_to_fall_s,
-        "physics_steps": roll.physics_steps,
-        "steps_per_s": roll.physics_steps / max(roll.wall_time_s, 1e-9),
-        "realtime_factor": roll.duration_s / max(roll.wall_time_s, 1e-9),
-    }
+    summary = {"motion": str(args.motion), **rollout_summary(roll, reference.n_frames),
+               "physics_steps": roll.physics_steps,
+               "steps_per_s": roll.physics_steps / max(roll.wall_time_s, 1e-9)}
     print(json.dumps(summary, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))
     return 0
 
@@ -103,11 +102,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     from emosim.evaluate import ReportConfig, evaluate_reference, report_markdown, write_reports
     from emosim.progress import progress
 
+    from emosim.sim import PHYSICS_MODES
+
     modes = tuple(m for m in args.modes.split(",") if m)
-    bad = [m for m in modes if m not in ("pd", "assist")]
+    bad = [m for m in modes if m not in PHYSICS_MODES]
     if bad:
-        raise ConfigError(f"--modes {args.modes!r}: unknown {', '.join(bad)}; expected a comma list of pd, assist")
-    config = ReportConfig(modes=modes, self_collision=not args.no_self_collision)
+        raise ConfigError(f"--modes {args.modes!r}: unknown {', '.join(bad)}; expected a comma list of {', '.join(PHYSICS_MODES)}")
+    config = ReportConfig(modes=modes, self_collision=not args.no_self_collision, feasibility=not args.no_feasibility)
     reports = []
     for path in progress(args.motions, desc="evaluating", unit="motion"):
         reference, _ = load_reference(path)

@@ -63,7 +63,7 @@ def _retarget(args: argparse.Namespace) -> int:
         print(json.dumps(figures, indent=2))
     else:
         print(f"{args.out}: {figures['frames']} frames, keypoint error mean {figures['mean_error_mm']:.1f} mm "
-              f"(max {figures['max_error_mm']:.1f}), jitter {figures['jitter']:.1f} rad/s^2, "
-              f"foot skate {figures['foot_skate_mps']:.3f} m/s, penetration {figures['penetration_mm']:.1f} mm, "
+              f"(max {figures['max_error_mm']:.1f}), jitter {figures['jitter_rad_s2_mean']:.1f} rad/s^2, "
+              f"foot skate {figures['foot_skate_mps_mean']:.3f} m/s, penetration (max) {figures['penetration_mm_max']:.1f} mm, "
               f"{figures['frames_per_s']:.0f} frames/s")
     return 0

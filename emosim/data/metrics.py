@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from emosim.constants import JOINT_INDEX, ROOT_JOINT, view_index
+from emosim.contact import keypoint_contacts, skate_mps
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_length_cv, heading_vectors
 from emosim.errors import DataError
@@ -65,24 +66,22 @@ def mean_speed_mps(clip: Clip) -> float:
     return float(np.linalg.norm(np.diff(root, axis=0), axis=1).sum() / max(duration, 1e-9))
 
 
+def _foot_points(clip: Clip) -> np.ndarray:
+    idx = [_J[n] for pair in _FEET for n in pair]
+    return clip.positions[:, idx]
+
+
 def foot_contacts(clip: Clip, height_tol_m: float = 0.025, speed_tol_mps: float | None = None) -> np.ndarray:
     """Per-frame contact flags (T, 4) for RightFoot, RightToe, LeftFoot, LeftToe.
 
-    A point is in contact when it is within `height_tol_m` of its own lowest
-    height in the clip (robust 2nd percentile), i.e. the floor as that point
-    sees it. Height alone decides by default, so a sliding foot still counts as
-    in contact and its sliding shows up in `foot_skate_mps`; pass
-    `speed_tol_mps` to also require a slow point.
+    The project's one rule (emosim.contact.keypoint_contacts): a point is in contact when it
+    is within `height_tol_m` of its own lowest height in the clip (robust 2nd percentile), i.e.
+    the floor as that point sees it. Height alone decides by default, so a sliding foot still
+    counts as in contact and its sliding shows up in `foot_skate_mps`; pass `speed_tol_mps`
+    to also require a slow point.
     """
     _require_full(clip, "foot contact")
-    idx = [_J[n] for pair in _FEET for n in pair]
-    z = clip.positions[:, idx, 2]
-    floor = np.percentile(z, 2.0, axis=0)
-    contact = z < floor + height_tol_m
-    if speed_tol_mps is not None and clip.n_frames > 1:
-        v = np.gradient(clip.positions[:, idx, :2], 1.0 / clip.fps, axis=0)
-        contact &= np.linalg.norm(v, axis=-1) < speed_tol_mps
-    return contact
+    return keypoint_contacts(_foot_points(clip), clip.fps, height_tol_m, speed_tol_mps if clip.n_frames > 1 else None)
 
 
 def foot_skate_mps(clip: Clip, height_tol_m: float = 0.025, swing_speed_mps: float = 1.0) -> float:
@@ -91,17 +90,13 @@ def foot_skate_mps(clip: Clip, height_tol_m: float = 0.025, swing_speed_mps: flo
     In contact: within `height_tol_m` of the point's floor and slower than
     `swing_speed_mps`. The speed cap keeps a swinging foot that skims the floor
     (a slow, shuffling gait) from counting as a sliding stance foot; a stance foot
-    sliding faster than 1 m/s is not a subtle artefact anyway.
+    sliding faster than 1 m/s is not a subtle artefact anyway. Skate is
+    emosim.contact.skate_mps: the speed between consecutive frames in contact at both.
     """
     _require_full(clip, "foot skate")
     if clip.n_frames < 2:
         return 0.0
-    idx = [_J[n] for pair in _FEET for n in pair]
-    contact = foot_contacts(clip, height_tol_m, speed_tol_mps=swing_speed_mps)
-    v = np.linalg.norm(np.gradient(clip.positions[:, idx, :2], 1.0 / clip.fps, axis=0), axis=-1)
-    if not contact.any():
-        return 0.0
-    return float(v[contact].mean())
+    return skate_mps(_foot_points(clip), foot_contacts(clip, height_tol_m, speed_tol_mps=swing_speed_mps), clip.fps)
 
 
 def _heading_frame(clip: Clip) -> np.ndarray:
@@ -191,7 +186,7 @@ def inspect(clip: Clip) -> dict[str, Any]:
         "take": clip.take,
         "bone_length_cv": bone_length_cv(clip.positions),
         "mean_speed_mps": mean_speed_mps(clip),
-        "foot_skate_mps": foot_skate_mps(clip) if full else None,
+        "foot_skate_mps_mean": foot_skate_mps(clip) if full else None,
     }
     out.update({k: v for k, v in emotion_features(clip).items() if k != "speed_mps"})
     if full:

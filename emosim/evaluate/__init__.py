@@ -1,6 +1,16 @@
-"""The physical plausibility report of a motion (reference playback, pd and assist tracking)."""
+"""The physical plausibility report of a motion (reference playback and feasibility; balance, pd and assist tracking)."""
 
-from emosim.evaluate.report import ReportConfig, evaluate_arrays, evaluate_reference, report_markdown, write_reports
+from emosim.evaluate.report import (
+    HEADLINE_KEYS,
+    ReportConfig,
+    evaluate_arrays,
+    evaluate_reference,
+    reference_feasibility_summary,
+    report_markdown,
+    rollout_summary,
+    write_reports,
+)
 from emosim.evaluate.self_collision import SelfCollisionProbe
 
-__all__ = ["ReportConfig", "SelfCollisionProbe", "evaluate_arrays", "evaluate_reference", "report_markdown", "write_reports"]
+__all__ = ["HEADLINE_KEYS", "ReportConfig", "SelfCollisionProbe", "evaluate_arrays", "evaluate_reference",
+           "reference_feasibility_summary", "report_markdown", "rollout_summary", "write_reports"]

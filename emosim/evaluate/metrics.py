@@ -9,13 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 from emosim.constants import JOINT_INDEX
+from emosim.contact import touching
 
 __all__ = [
     "mpjpe_mm",
     "acceleration_error",
     "normalised_jerk",
-    "foot_clearance_m",
-    "contact_metrics",
     "com_support_fraction",
     "inverse_dynamics_root_residual",
     "joint_limit_violations",
@@ -23,7 +22,6 @@ __all__ = [
 ]
 
 _PELVIS = JOINT_INDEX["Pelvis"]
-CONTACT_TOL_M = 0.005  # a foot box corner within 5 mm of the floor touches it
 
 
 def mpjpe_mm(pred: np.ndarray, ref: np.ndarray, root_relative: bool = False) -> float:
@@ -64,48 +62,6 @@ def normalised_jerk(points: np.ndarray, fps: float) -> float:
     return float(np.sqrt(0.5 * integral[keep] * duration**5 / length[keep] ** 2).mean())
 
 
-def foot_clearance_m(foot_corners: np.ndarray) -> np.ndarray:
-    """Lowest point of each foot box above the floor (T, 4); negative = below the floor."""
-    return foot_corners[..., 2].min(axis=-1)
-
-
-def contact_metrics(foot_corners: np.ndarray, fps: float, support: np.ndarray | None = None) -> dict[str, float]:
-    """Foot skate, penetration and floating from the foot boxes' corners (T, 4, 8, 3).
-
-    Args:
-        foot_corners: corners of right foot, right toe, left foot, left toe boxes.
-        fps: frame rate.
-        support: (T,) bool, frames where the motion says a foot is on the ground
-            (default: every frame, which holds for standing and walking).
-    Returns:
-        foot_skate_cm_s: mean horizontal speed of touching corners (cm/s);
-        penetration_mm: mean over frames of the deepest corner below the floor;
-        max_penetration_mm; floating_mm: mean height of the lowest corner over the
-        support frames in which no foot touches; floating_frac: fraction of those frames.
-    """
-    T = foot_corners.shape[0]
-    z = foot_corners[..., 2]
-    touching = z < CONTACT_TOL_M
-    if T > 1:
-        v = np.linalg.norm(np.gradient(foot_corners[..., :2], 1.0 / fps, axis=0), axis=-1)
-        both = touching.copy()
-        skate = float(v[both].mean() * 100.0) if both.any() else 0.0
-    else:
-        skate = 0.0
-    lowest = z.reshape(T, -1).min(axis=1)
-    depth = np.maximum(-lowest, 0.0)
-    if support is None:
-        support = np.ones(T, dtype=bool)
-    airborne = support & (lowest > CONTACT_TOL_M)
-    return {
-        "foot_skate_cm_s": skate,
-        "penetration_mm": float(depth.mean() * 1000.0),
-        "max_penetration_mm": float(depth.max() * 1000.0),
-        "floating_mm": float(lowest[airborne].mean() * 1000.0) if airborne.any() else 0.0,
-        "floating_frac": float(airborne.mean()),
-    }
-
-
 def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
     """Is a 2-D point inside the convex hull of (N, 2) points (N >= 3)?"""
     if points.shape[0] < 3:
@@ -142,8 +98,8 @@ def com_support_fraction(com: np.ndarray, foot_corners: np.ndarray) -> float:
     inside = 0
     for t in range(com.shape[0]):
         corners = foot_corners[t].reshape(-1, 3)
-        touching = corners[corners[:, 2] < CONTACT_TOL_M, :2]
-        inside += point_in_hull(com[t, :2], touching)
+        down = corners[touching(corners[:, 2]), :2]
+        inside += point_in_hull(com[t, :2], down)
     return inside / max(com.shape[0], 1)
 
 
@@ -173,7 +129,7 @@ def inverse_dynamics_root_residual(model, qpos: np.ndarray, qvel: np.ndarray, fp
 
     T = qpos.shape[0]
     if T < 3:
-        return {"root_residual_force_bw": 0.0, "root_residual_force_bw_peak": 0.0}
+        return {"root_residual_force_bw_mean": 0.0, "root_residual_force_bw_max": 0.0}
     data = mujoco.MjData(model)
     qacc = np.gradient(qvel, 1.0 / fps, axis=0)
     weight = float(model.body_subtreemass[0] * np.linalg.norm(model.opt.gravity))
@@ -188,26 +144,26 @@ def inverse_dynamics_root_residual(model, qpos: np.ndarray, qvel: np.ndarray, fp
     finally:
         model.opt.disableflags = saved
     if foot_corners is None:
-        touching = np.ones(T, dtype=bool)
+        down = np.ones(T, dtype=bool)
     else:
-        touching = (foot_corners[..., 2] < CONTACT_TOL_M).reshape(T, -1).any(axis=1)
-    residual = np.where(touching, _cone_distance(needed, mu), np.linalg.norm(needed, axis=1)) / weight
+        down = touching(foot_corners[..., 2]).reshape(T, -1).any(axis=1)
+    residual = np.where(down, _cone_distance(needed, mu), np.linalg.norm(needed, axis=1)) / weight
     return {
-        "root_residual_force_bw": float(residual.mean()),
-        "root_residual_force_bw_peak": float(residual.max()),
+        "root_residual_force_bw_mean": float(residual.mean()),
+        "root_residual_force_bw_max": float(residual.max()),
     }
 
 
 def joint_limit_violations(model, qpos: np.ndarray, tol_rad: float = 1e-3) -> dict[str, float]:
-    """Fraction of frames with any limited hinge outside its range, and the worst excess (deg)."""
+    """Fraction of frames with any limited hinge outside its range, and the worst excess (deg, `_max`)."""
     limited = np.flatnonzero(model.jnt_limited.astype(bool) & (model.jnt_type == 3))  # 3 = hinge
     if limited.size == 0:
-        return {"joint_limit_violation_frac": 0.0, "joint_limit_violation_max_deg": 0.0}
+        return {"joint_limit_violation_frac": 0.0, "joint_limit_violation_deg_max": 0.0}
     adr = model.jnt_qposadr[limited]
     lo, hi = model.jnt_range[limited, 0], model.jnt_range[limited, 1]
     q = qpos[:, adr]
     excess = np.maximum(lo - q, 0) + np.maximum(q - hi, 0)
     return {
         "joint_limit_violation_frac": float((excess > tol_rad).any(axis=1).mean()),
-        "joint_limit_violation_max_deg": float(np.degrees(excess.max())),
+        "joint_limit_violation_deg_max": float(np.degrees(excess.max())),
     }

@@ -1,10 +1,12 @@
 """The physical plausibility report: one dictionary per motion, JSON and markdown out.
 
-A motion is judged three ways on the same humanoid: played back kinematically
-(does the reference itself skate, penetrate, float, bend joints past their
-limits, pass limbs through each other, need force from nowhere by inverse
-dynamics?), tracked in `pd` (does it stay up on its own?) and in `assist`
-(how much help does it need to stay up?).
+A motion is judged on the same humanoid: played back kinematically (does the reference
+itself skate, penetrate, float, bend joints past their limits, pass limbs through each
+other, and how much outside force does it need: the contact QP with a root slack,
+`required_residual_bw_*`, beside the contact-free inverse dynamics residual?), then in
+physics: `balance` (can the humanoid do it on its own actuators?), `pd` (do plain servos
+hold it up?) and `assist` (how much help keeps it up?). Every physics section says whether
+the rollout completed, by the one rule of emosim.sim.TrackConfig.
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from emosim.contact import corner_contact_metrics
 from emosim.evaluate.metrics import (
     acceleration_error,
     com_support_fraction,
-    contact_metrics,
     inverse_dynamics_root_residual,
     joint_limit_violations,
     mpjpe_mm,
@@ -31,7 +33,16 @@ from emosim.errors import SimulationError
 from emosim.sim import Rollout, TrackConfig, track_arrays
 from emosim.sim.tracker import model_and_spec, same_humanoid
 
-__all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_markdown", "write_reports"]
+__all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_markdown", "rollout_summary",
+           "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
+
+#: The rows the markdown table puts first: can the humanoid do it, and how much help does it need?
+HEADLINE_KEYS: tuple[str, ...] = (
+    "balance.completed", "balance.stop_reason", "balance.time_to_fall_s", "balance.mpjpe_mm",
+    "balance.mpjpe_root_relative_mm", "reference.required_residual_bw_mean", "reference.required_residual_bw_max",
+    "pd.completed", "pd.time_to_fall_s", "pd.mpjpe_mm", "assist.completed", "assist.mpjpe_root_relative_mm",
+    "assist.external_force_bw_mean",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,22 +50,61 @@ class ReportConfig:
     """Which parts of the report to compute.
 
     Attributes:
-        modes: physics modes to run ("pd", "assist"); kinematic playback always runs.
+        modes: physics modes to run (of "balance", "pd", "assist"); kinematic playback always runs.
         self_collision: run the self-collision probe (one collision pass per frame).
+        feasibility: run the contact QP with root slack on every reference frame.
         saturation_tol: an actuator counts as saturated above this fraction of its force limit.
+        track: the tracking settings (fall and tracking criteria, balance gains); its mode is
+            replaced by each of `modes`.
     """
 
-    modes: tuple[str, ...] = ("pd", "assist")
+    modes: tuple[str, ...] = ("balance", "pd", "assist")
     self_collision: bool = True
+    feasibility: bool = True
     saturation_tol: float = 0.99
+    track: TrackConfig = TrackConfig()
+
+    def __post_init__(self) -> None:
+        from emosim.errors import ConfigError
+        from emosim.sim import PHYSICS_MODES
+
+        bad = [m for m in self.modes if m not in PHYSICS_MODES]
+        if bad:
+            raise ConfigError(f"report modes {', '.join(map(repr, bad))}: expected some of {', '.join(PHYSICS_MODES)}")
+
+
+def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[str, Any]:
+    """The outcome of a rollout in the words every report and `emosim track --json` use.
+
+    Keys: mode, frames (of the reference), frames_simulated, stop_reason, completed, fell,
+    time_to_fall_s (None if it did not fall), mpjpe_mm, mpjpe_root_relative_mm (means over
+    frames and keypoints), external_force_bw_mean / _max (assist's pelvis wrench and any push;
+    0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s.
+    """
+    sim, ref = roll.keypoints_world_m, roll.keypoints_ref_world_m
+    external = roll.external_force_bw()
+    return {
+        "mode": roll.mode,
+        "frames": int(reference_frames if reference_frames is not None else roll.n_frames),
+        "frames_simulated": roll.n_frames,
+        "stop_reason": roll.stop_reason,
+        "completed": roll.completed,
+        "fell": bool(roll.fell),
+        "time_to_fall_s": roll.time_to_fall_s,
+        "mpjpe_mm": mpjpe_mm(sim, ref),
+        "mpjpe_root_relative_mm": mpjpe_mm(sim, ref, root_relative=True),
+        "external_force_bw_mean": float(external.mean()),
+        "external_force_bw_max": float(external.max()),
+        "qp_failures": int(roll.qp_failures),
+        "realtime_factor": float(roll.realtime_factor),
+        "wall_time_s": float(roll.wall_time_s),
+    }
 
 
 def _tracking_section(roll: Rollout) -> dict[str, float]:
     sim, ref = roll.keypoints_world_m, roll.keypoints_ref_world_m
     return {
-        "mpjpe_mm": mpjpe_mm(sim, ref),
-        "mpjpe_root_relative_mm": mpjpe_mm(sim, ref, root_relative=True),
-        "accel_error_mps2": acceleration_error(sim, ref, roll.fps),
+        "accel_error_mps2_mean": acceleration_error(sim, ref, roll.fps),
         "normalised_jerk": normalised_jerk(sim, roll.fps),
     }
 
@@ -68,8 +118,8 @@ def _effort_section(model, roll: Rollout, tol: float) -> dict[str, float]:
     power = np.abs(force * roll.qvel[:, dof]).sum(axis=1)
     return {
         "actuator_saturation_frac": float(sat),
-        "joint_torque_rms_nm": float(np.sqrt((force**2).mean())),
-        "mechanical_power_w": float(power.mean()),
+        "joint_torque_nm_rms": float(np.sqrt((force**2).mean())),
+        "mechanical_power_w_mean": float(power.mean()),
     }
 
 
@@ -81,6 +131,7 @@ def evaluate_arrays(
     name: str = "",
     config: ReportConfig = ReportConfig(),
     spec=None,
+    contacts: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The plausibility report of a reference (T, nq) at `fps` on `model`.
 
@@ -90,7 +141,10 @@ def evaluate_arrays(
         fps: frame rate.
         name: label of the motion in the report.
         config: what to compute.
-        spec: the model's MjSpec, for the self-collision probe (default: assets/humanoid.xml).
+        spec: the model's MjSpec, for the self-collision probe and the assist / balance
+            variants (default: assets/humanoid.xml).
+        contacts: (T, 4) stance flags of the reference (retarget.Reference.contacts), for the
+            balance controller's schedule and the feasibility QP; None: from the heights alone.
     """
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     kin = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, config=TrackConfig(mode="kinematic"))
@@ -102,8 +156,10 @@ def evaluate_arrays(
         "duration_s": float((qpos_ref.shape[0] - 1) / fps),
     }
     reference = {"normalised_jerk": normalised_jerk(kin.keypoints_world_m, fps)}
-    reference.update(contact_metrics(kin.foot_corners_world_m, fps))
+    reference.update(corner_contact_metrics(kin.foot_corners_world_m, fps))
     reference["com_over_support_frac"] = com_support_fraction(kin.com_world_m, kin.foot_corners_world_m)
+    if config.feasibility:
+        reference.update(reference_feasibility_summary(model, qpos_ref, fps, contacts, config.track.balance, spec))
     reference.update(inverse_dynamics_root_residual(model, kin.qpos, kin.qvel, fps, kin.foot_corners_world_m))
     reference.update(joint_limit_violations(model, qpos_ref))
     if config.self_collision:
@@ -115,25 +171,18 @@ def evaluate_arrays(
     report["reference"] = reference
 
     for mode in config.modes:
-        roll = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, config=TrackConfig(mode=mode, stop_on_fall=True),
-                            spec=spec)
-        section: dict[str, Any] = {"stop_reason": roll.stop_reason, "frames_simulated": roll.n_frames}
+        roll = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, spec=spec, contacts=contacts,
+                            config=config.track.replace(mode=mode, stop_on_fall=True))
+        section = rollout_summary(roll, qpos_ref.shape[0])
+        if not roll.fell:
+            section["time_to_fall_s"] = None
         section.update(_tracking_section(roll))
-        section.update(contact_metrics(roll.foot_corners_world_m, fps))
+        section.update(corner_contact_metrics(roll.foot_corners_world_m, fps))
         section.update(_effort_section(model, roll, config.saturation_tol))
-        if mode == "pd":
-            section["fell"] = roll.fell
-            section["time_to_fall_s"] = roll.time_to_fall_s if roll.fell else report["duration_s"]
         if mode == "assist":
-            bw = roll.body_weight_n
-            f = np.linalg.norm(roll.residual_wrench[:, :3], axis=1) / bw
-            t = np.linalg.norm(roll.residual_wrench[:, 3:], axis=1) / bw
-            section.update({
-                "residual_force_mean_bw": float(f.mean()),
-                "residual_force_peak_bw": float(f.max()),
-                "residual_torque_mean_bw_m": float(t.mean()),
-                "residual_torque_peak_bw_m": float(t.max()),
-            })
+            torque = np.linalg.norm(roll.residual_wrench[:, 3:], axis=1) / roll.body_weight_n
+            section["external_torque_bw_m_mean"] = float(torque.mean())
+            section["external_torque_bw_m_max"] = float(torque.max())
         report[mode] = section
     return report
 
@@ -144,7 +193,21 @@ def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: s
     if name is None:
         name = Path(getattr(reference, "source", "") or "").stem
     return evaluate_arrays(model, reference.qpos, reference.fps, qvel_ref=getattr(reference, "qvel", None),
-                           name=name, config=config, spec=spec)
+                           name=name, config=config, spec=spec, contacts=getattr(reference, "contacts", None))
+
+
+def reference_feasibility_summary(model, qpos_ref: np.ndarray, fps: float, contacts: np.ndarray | None,
+                                  balance, spec=None) -> dict[str, float]:
+    """required_residual_bw_mean / _max and friends (emosim.sim.balance.feasibility) of a reference."""
+    from emosim.sim.balance import ControlReference, balance_model
+    from emosim.sim.balance.feasibility import reference_feasibility
+
+    motor = balance_model(spec)
+    if not same_humanoid(model, motor):
+        raise SimulationError("feasibility: the model given is not the one its spec builds: pass the spec the "
+                              "reference was made with (Reference.spec())")
+    prepared = ControlReference(motor, qpos_ref, fps, contacts, balance)
+    return reference_feasibility(motor, prepared, balance).summary()
 
 
 def _flatten(report: dict[str, Any]) -> dict[str, Any]:
@@ -161,7 +224,7 @@ def _flatten(report: dict[str, Any]) -> dict[str, Any]:
 def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
     """A markdown table: one row per measure, one column per motion (side by side)."""
     flats = [_flatten(r) for r in reports]
-    keys: list[str] = []
+    keys: list[str] = [k for k in HEADLINE_KEYS if any(k in f for f in flats)]
     for f in flats:
         keys += [k for k in f if k not in keys and k != "name"]
     names = [str(r.get("name") or f"motion {i + 1}") for i, r in enumerate(reports)]

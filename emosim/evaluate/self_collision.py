@@ -71,4 +71,4 @@ class SelfCollisionProbe:
             n, d = self.frame(q)
             hits += n > 0
             deepest = max(deepest, d)
-        return {"self_collision_frac": hits / max(len(qpos), 1), "self_collision_max_mm": deepest * 1000.0}
+        return {"self_collision_frac": hits / max(len(qpos), 1), "self_collision_depth_mm_max": deepest * 1000.0}

@@ -8,9 +8,21 @@ from pathlib import Path
 
 import numpy as np
 
+from emosim.constants import JOINT_INDEX
+from emosim.errors import DataError
 from emosim.io import atomic_save_npz
 
-__all__ = ["Rollout"]
+__all__ = ["Rollout", "per_frame_error_mm"]
+
+_PELVIS = JOINT_INDEX["Pelvis"]
+
+
+def per_frame_error_mm(pred: np.ndarray, ref: np.ndarray, root_relative: bool = False) -> np.ndarray:
+    """(K,) mean keypoint distance (mm) per frame between (K, J, 3) arrays; pelvis subtracted if root_relative."""
+    if root_relative:
+        pred = pred - pred[:, _PELVIS:_PELVIS + 1]
+        ref = ref - ref[:, _PELVIS:_PELVIS + 1]
+    return np.linalg.norm(pred - ref, axis=-1).mean(axis=-1) * 1000.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -18,27 +30,30 @@ class Rollout:
     """A physics rollout of a reference, sampled at the reference frame rate.
 
     Attributes:
-        mode: "kinematic", "pd" or "assist".
+        mode: "kinematic", "pd", "assist" or "balance".
         fps: frames per second of every per-frame array.
         qpos: (K, nq) simulated joint positions (K <= reference frames if it stopped early).
         qvel: (K, nv) simulated joint velocities.
         keypoints_world_m: (K, 26, 3) positions of the 26 keypoint sites.
         qpos_ref: (K, nq) the reference at the same frames.
         keypoints_ref_world_m: (K, 26, 3) keypoint sites of the reference pose.
-        ctrl: (K, nu) actuator targets (rad).
+        ctrl: (K, nu) actuator controls: target angles (rad) in pd / assist, torques (N m) in balance.
         actuator_force: (K, nu) actuator forces (N m).
         forcerange: (nu, 2) actuator force limits.
         residual_wrench: (K, 6) force (N) and torque (N m) on the pelvis in `assist`, world frame; zeros otherwise.
+        push_force_n: (K, 3) external push (TrackConfig.push) at each frame, world, N; zeros otherwise.
         foot_touch_n: (K, 4) touch sensor readings (N): right foot, right toe, left foot, left toe.
         com_world_m: (K, 3) whole-body centre of mass.
         foot_corners_world_m: (K, 4, 8, 3) corners of the four foot boxes (right foot, right toe,
             left foot, left toe): their lowest points give clearance, penetration and the support polygon.
         body_weight_n: total mass times gravity.
-        fell: the body fell (pd mode).
+        fell: the body fell (pelvis too low or thorax tilted past the limit).
         time_to_fall_s: time of the fall, or None.
-        stop_reason: "completed", "fell" or "diverged: ...".
+        stop_reason: "completed", "fell", "lost tracking at T s" or "diverged at T s: ...".
         physics_steps: number of mj_step calls.
         wall_time_s: seconds the rollout took.
+        qp_failures: balance-controller QP solves that failed (the previous torques were held).
+        tracking_threshold_mm, tracking_window_s: the tracking rule the stop_reason applied.
     """
 
     mode: str
@@ -52,6 +67,7 @@ class Rollout:
     actuator_force: np.ndarray
     forcerange: np.ndarray
     residual_wrench: np.ndarray
+    push_force_n: np.ndarray
     foot_touch_n: np.ndarray
     com_world_m: np.ndarray
     foot_corners_world_m: np.ndarray
@@ -61,6 +77,9 @@ class Rollout:
     stop_reason: str
     physics_steps: int
     wall_time_s: float
+    qp_failures: int = 0
+    tracking_threshold_mm: float = 100.0
+    tracking_window_s: float = 1.0
 
     @property
     def n_frames(self) -> int:
@@ -72,13 +91,56 @@ class Rollout:
         """Simulated duration in seconds."""
         return (self.n_frames - 1) / self.fps
 
+    @property
+    def completed(self) -> bool:
+        """Reached the end of the reference, did not fall, stayed tracked."""
+        return self.stop_reason == "completed"
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.duration_s / max(self.wall_time_s, 1e-9)
+
+    def error_mm(self, root_relative: bool = False) -> np.ndarray:
+        """(K,) per-frame mean keypoint error against the reference, mm (pelvis subtracted if root_relative)."""
+        return per_frame_error_mm(self.keypoints_world_m, self.keypoints_ref_world_m, root_relative)
+
+    def external_force_bw(self) -> np.ndarray:
+        """(K,) magnitude of every force applied from outside the body (assist wrench, pushes), in body weights."""
+        total = self.residual_wrench[:, :3] + self.push_force_n
+        return np.linalg.norm(total, axis=1) / self.body_weight_n
+
     def save(self, path: str | os.PathLike) -> Path:
-        """Write every field to a .npz atomically."""
+        """Write every field to a .npz atomically (None as NaN)."""
         fields = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if value is None:
-                value = np.nan
-            fields[f.name] = np.asarray(value)
+            fields[f.name] = np.asarray(np.nan if value is None else value)
         atomic_save_npz(path, **fields)
         return Path(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Rollout":
+        """Read a rollout written by `save`."""
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f"{path}: no such rollout file")
+        names = [f.name for f in dataclasses.fields(cls)]
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                missing = [n for n in names if n not in z.files]
+                if missing:
+                    raise DataError(f"{path}: not an emosim rollout, missing {', '.join(missing)}")
+                values = {n: z[n] for n in names}
+        except DataError:
+            raise
+        except Exception as exc:
+            raise DataError(f"{path}: cannot read rollout ({exc})") from exc
+        scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
+                   "wall_time_s": float, "qp_failures": int, "fell": bool, "tracking_threshold_mm": float,
+                   "tracking_window_s": float}
+        for n, kind in scalars.items():
+            values[n] = kind(values[n])
+        fall = float(values["time_to_fall_s"])
+        values["time_to_fall_s"] = None if np.isnan(fall) else fall
+        return cls(**values)

@@ -1,36 +1,40 @@
-"""PD tracking of a reference motion in MuJoCo.
+"""Tracking a reference motion in MuJoCo: kinematic playback, PD servos, assisted PD, balance control.
 
-The position actuators of assets/humanoid.xml are the PD controllers: every
-physics step their targets are the reference joint angles, linearly
-interpolated between reference frames (control at the reference rate with
-interpolation). The rollout starts from the reference pose and velocity
-(reference state initialisation). In `assist` mode a residual wrench on the
-pelvis, a PD on the root pose, keeps the body up and is recorded: the help a
-motion needs measures how implausible it is (residual force control, Yuan &
-Kitani 2020).
+pd: the position actuators of assets/humanoid.xml are the controllers; every physics step
+their targets are the reference joint angles, linearly interpolated between reference frames.
+assist: the same plus a residual wrench on the pelvis (a soft weld to the reference root pose),
+recorded: the help a motion needs measures how implausible it is (Yuan & Kitani 2020).
+balance: the inverse-dynamics balance controller (emosim.sim.balance) drives a motor-actuated
+variant of the same humanoid; nothing acts on the root but gravity and the floor.
+
+Every physics rollout starts from the reference pose and velocity (reference state
+initialisation), is judged by one rule (TrackConfig: fell, lost tracking, diverged or
+completed) and never changes the model it is given.
 """
 
 from __future__ import annotations
 
 import time
 
+import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS, NUM_JOINTS
-from emosim.humanoid import finite_difference_qvel
-
 from emosim.errors import ShapeError, SimulationError
+from emosim.humanoid import finite_difference_qvel
 from emosim.sim.config import TrackConfig
-from emosim.sim.rollout import Rollout
+from emosim.sim.rollout import Rollout, per_frame_error_mm
 
-__all__ = ["ASSIST_BODY", "ASSIST_WELD", "assist_model", "model_and_spec", "track", "track_arrays", "reference_keypoints"]
+__all__ = ["ASSIST_BODY", "ASSIST_WELD", "assist_model", "model_and_spec", "track", "track_arrays",
+           "reference_keypoints", "same_humanoid", "tracking_outcome"]
 
 _TILT_BODY = "thorax"
+ASSIST_BODY = "assist_target"
+ASSIST_WELD = "assist_weld"
+_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
 def _ids(model, kind, names):
-    import mujoco
-
     out = []
     for name in names:
         i = mujoco.mj_name2id(model, kind, name)
@@ -40,10 +44,6 @@ def _ids(model, kind, names):
     return np.array(out, dtype=int)
 
 
-ASSIST_BODY = "assist_target"
-ASSIST_WELD = "assist_weld"
-
-
 def assist_model(spec=None, timeconst_s: float = 0.05, dampratio: float = 1.0):
     """The humanoid plus a mocap body welded (softly) to the pelvis: the `assist` helper.
 
@@ -51,8 +51,6 @@ def assist_model(spec=None, timeconst_s: float = 0.05, dampratio: float = 1.0):
     stable at any stiffness; its force on the pelvis is the residual wrench.
     Same nq / nv / nu as the plain model (a mocap body has no degrees of freedom).
     """
-    import mujoco
-
     if spec is None:
         from emosim.humanoid import load_spec
 
@@ -67,8 +65,6 @@ def assist_model(spec=None, timeconst_s: float = 0.05, dampratio: float = 1.0):
 
 def reference_keypoints(model, qpos: np.ndarray) -> np.ndarray:
     """Keypoint site positions (T, 26, 3) of each reference pose (forward kinematics)."""
-    import mujoco
-
     sites = _ids(model, mujoco.mjtObj.mjOBJ_SITE, HUMANOID_KEYPOINT_SITES)
     data = mujoco.MjData(model)
     out = np.empty((qpos.shape[0], NUM_JOINTS, 3))
@@ -104,187 +100,345 @@ def same_humanoid(model, built) -> bool:
             and np.allclose(built.body_mass[:n], model.body_mass) and np.allclose(built.body_pos[:n], model.body_pos))
 
 
+def tracking_outcome(keypoints: np.ndarray, keypoints_ref: np.ndarray, fps: float, threshold_mm: float,
+                     window_s: float) -> float | None:
+    """The time (s) at which the first `window_s` window's mean root-relative MPJPE passes `threshold_mm`, or None."""
+    err = per_frame_error_mm(keypoints, keypoints_ref, root_relative=True)
+    n = max(1, int(round(window_s * fps)))
+    if err.shape[0] < n:
+        means, ends = err.mean(keepdims=True), np.array([err.shape[0] - 1])
+    else:
+        csum = np.concatenate([[0.0], np.cumsum(err)])
+        means = (csum[n:] - csum[:-n]) / n
+        ends = np.arange(n - 1, err.shape[0])
+    bad = np.flatnonzero(means > threshold_mm)
+    return None if bad.size == 0 else float(ends[bad[0]] / fps)
+
+
 def track(reference, config: TrackConfig = TrackConfig(), model=None, spec=None) -> Rollout:
-    """Run a Reference (anything with qpos (T, nq), fps and optionally qvel, bone_scales) in physics.
+    """Run a Reference (anything with qpos (T, nq), fps and optionally qvel, contacts, bone_scales) in physics.
 
     Args:
-        reference: e.g. a retarget.Reference.
-        config: mode and fall criteria.
+        reference: e.g. a retarget.Reference (its stance flags `contacts` feed the balance controller).
+        config: mode, fall and tracking criteria.
         model, spec: the humanoid to simulate and its MjSpec; default: the one the
             reference was retargeted to (assets/humanoid.xml scaled by its bone_scales).
     """
     if model is None:
         model, spec = model_and_spec(reference)
     return track_arrays(model, np.asarray(reference.qpos), float(reference.fps),
-                        qvel_ref=getattr(reference, "qvel", None), config=config, spec=spec)
+                        qvel_ref=getattr(reference, "qvel", None), config=config, spec=spec,
+                        contacts=getattr(reference, "contacts", None))
+
+
+def _body_up_axes(model, qpos: np.ndarray, body: int) -> np.ndarray:
+    """(T, 3) world direction of a body's local Z axis at each pose."""
+    data = mujoco.MjData(model)
+    out = np.empty((qpos.shape[0], 3))
+    for t in range(qpos.shape[0]):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        out[t] = data.xmat[body].reshape(3, 3)[:, 2]
+    return out
+
+
+class _Recorder:
+    """Per-frame arrays of a rollout: state, keypoints, actuators, contacts, centre of mass, foot boxes."""
+
+    _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+    def __init__(self, model):
+        self.sites = _ids(model, mujoco.mjtObj.mjOBJ_SITE, HUMANOID_KEYPOINT_SITES)
+        self.touch_adr = model.sensor_adr[_ids(model, mujoco.mjtObj.mjOBJ_SENSOR, HUMANOID_TOUCH_SENSORS)]
+        self.feet = _ids(model, mujoco.mjtObj.mjOBJ_GEOM, HUMANOID_FOOT_GEOMS)
+        self.local = self._SIGNS[None] * model.geom_size[self.feet][:, None, :]
+        self.root = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [HUMANOID_ROOT_BODY])[0]
+        self.rows: dict[str, list] = {k: [] for k in ("qpos", "qvel", "kp", "ctrl", "force", "wrench", "push", "touch", "com", "corners")}
+
+    def __call__(self, data, wrench=np.zeros(6), push=np.zeros(3)) -> None:
+        r = self.rows
+        r["qpos"].append(data.qpos.copy())
+        r["qvel"].append(data.qvel.copy())
+        r["kp"].append(data.site_xpos[self.sites].copy())
+        r["ctrl"].append(data.ctrl.copy())
+        r["force"].append(data.actuator_force.copy())
+        r["wrench"].append(np.array(wrench, dtype=float))
+        r["push"].append(np.array(push, dtype=float))
+        r["touch"].append(data.sensordata[self.touch_adr].copy())
+        r["com"].append(data.subtree_com[self.root].copy())
+        rot = data.geom_xmat[self.feet].reshape(-1, 3, 3)
+        r["corners"].append(data.geom_xpos[self.feet][:, None, :] + np.einsum("gij,gcj->gci", rot, self.local))
+
+    def __len__(self) -> int:
+        return len(self.rows["qpos"])
+
+    def array(self, key: str) -> np.ndarray:
+        return np.array(self.rows[key])
+
+
+class _Physics:
+    """The shared stepping loop of the physics modes: timing, recording, falls, divergence, pushes.
+
+    Subclasses set up the model and override `before_step(s)` (controls at physics step s)
+    and `wrench()` (the residual wrench to record).
+    """
+
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config: TrackConfig):
+        self.model, self.qpos_ref, self.qvel_ref, self.fps, self.config = model, qpos_ref, qvel_ref, fps, config
+        self.data = mujoco.MjData(model)
+        self.dt = model.opt.timestep
+        self.pelvis = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [HUMANOID_ROOT_BODY])[0]
+        self.tilt_body = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [_TILT_BODY])[0]
+        self.ref_up = _body_up_axes(model, qpos_ref, self.tilt_body)
+        push = config.push
+        self.push_body = None if push is None else _ids(model, mujoco.mjtObj.mjOBJ_BODY, [push.body])[0]
+        self.qp_failures = 0
+
+    def initial_state(self) -> None:
+        d = self.data
+        d.qpos[:] = self.qpos_ref[0]
+        d.qvel[:] = self.qvel_ref[0]
+        mujoco.mj_forward(self.model, d)
+
+    def before_step(self, s: int) -> None:
+        raise NotImplementedError
+
+    def wrench(self) -> np.ndarray:
+        return np.zeros(6)
+
+    def step(self, s: int) -> None:
+        mujoco.mj_step(self.model, self.data)
+
+    def push_now(self, s: int) -> np.ndarray:
+        push = self.config.push
+        if push is None:
+            return np.zeros(3)
+        t = s * self.dt
+        force = np.array(push.force_n) if push.start_s <= t < push.start_s + push.duration_s else np.zeros(3)
+        self.data.xfrc_applied[self.push_body, :3] = force
+        return force
+
+    def run(self, record: _Recorder) -> tuple[int, bool, float | None, str]:
+        """Steps to the end (or a stop); returns steps done, fell, time to fall, stop reason."""
+        T, fps, dt, cfg = self.qpos_ref.shape[0], self.fps, self.dt, self.config
+        n_steps = int(round((T - 1) / fps / dt))
+        record_at = np.round(np.arange(1, T) / fps / dt).astype(int)
+        cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
+        m, d = self.model, self.data
+        record(d, self.wrench())
+        fell, time_to_fall, reason = False, None, "completed"
+        k, steps, push = 1, 0, np.zeros(3)
+        for s in range(n_steps):
+            push = self.push_now(s)
+            self.before_step(s)
+            self.step(s)
+            steps += 1
+            if k < T and steps >= record_at[k - 1]:
+                if any(d.warning[w].number > 0 for w in _BAD_WARNINGS) or not np.isfinite(d.qpos).all():
+                    names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
+                    reason = f"diverged at {k / fps:.3f} s: " + (", ".join(names) if names else "non-finite state")
+                    break
+                record(d, self.wrench(), push)
+                if not fell:
+                    low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
+                    # Tilt relative to the reference's own thorax: a bowed (sad) posture is not a fall.
+                    tilted = d.xmat[self.tilt_body].reshape(3, 3)[:, 2] @ self.ref_up[k] < cos_limit
+                    if low or tilted:
+                        fell, time_to_fall = True, k / fps
+                        if cfg.stop_on_fall:
+                            break
+                k += 1
+        if fell and not reason.startswith("diverged"):
+            reason = "fell"
+        return steps, fell, time_to_fall, reason
+
+
+class _PD(_Physics):
+    """Position servos on the reference angles, interpolated per physics step."""
+
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config):
+        super().__init__(model, qpos_ref, qvel_ref, fps, config)
+        self.act_qadr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
+        T = qpos_ref.shape[0]
+        n_steps = int(round((T - 1) / fps / self.dt))
+        pos = np.clip(np.arange(n_steps) * self.dt * fps, 0, T - 1 - 1e-9)
+        self.i0 = pos.astype(int)
+        self.w = (pos - self.i0)[:, None]
+        self.ctrl_steps = (1 - self.w) * qpos_ref[self.i0][:, self.act_qadr] + self.w * qpos_ref[self.i0 + 1][:, self.act_qadr]
+
+    def initial_state(self) -> None:
+        self.data.ctrl[:] = self.qpos_ref[0, self.act_qadr]
+        super().initial_state()
+
+    def before_step(self, s: int) -> None:
+        self.data.ctrl[:] = self.ctrl_steps[s]
+
+
+class _Assist(_PD):
+    """PD plus a soft weld of the pelvis to the reference root pose (its force is recorded)."""
+
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config):
+        super().__init__(model, qpos_ref, qvel_ref, fps, config)
+        self.weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, ASSIST_WELD)
+        self.mocap = model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY)]
+        model.eq_solref[self.weld] = (1.0 / (2 * np.pi * config.assist_freq_hz), config.assist_damping_ratio)
+        # The weld holds the pelvis where it is relative to the target: start them together.
+        model.eq_data[self.weld, :] = 0.0
+        model.eq_data[self.weld, 6] = 1.0  # relative pose: identity quaternion
+        model.eq_data[self.weld, 10] = 1.0  # torquescale
+        w = self.w
+        self.pos_steps = (1 - w) * qpos_ref[self.i0, :3] + w * qpos_ref[self.i0 + 1, :3]
+        quat = (1 - w) * qpos_ref[self.i0, 3:7] + w * qpos_ref[self.i0 + 1, 3:7]
+        self.quat_steps = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+
+    def initial_state(self) -> None:
+        self.data.eq_active[self.weld] = 1
+        self.data.mocap_pos[self.mocap] = self.qpos_ref[0, :3]
+        self.data.mocap_quat[self.mocap] = self.qpos_ref[0, 3:7]
+        super().initial_state()
+
+    def before_step(self, s: int) -> None:
+        super().before_step(s)
+        self.data.mocap_pos[self.mocap] = self.pos_steps[s]
+        self.data.mocap_quat[self.mocap] = self.quat_steps[s]
+
+    def wrench(self) -> np.ndarray:
+        """World-frame force and torque the weld puts on the pelvis (from the constraint forces)."""
+        m, d = self.model, self.data
+        if d.nefc == 0:
+            return np.zeros(6)
+        forces = np.where(d.efc_type[:d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY, d.efc_force[:d.nefc], 0.0)
+        qfrc = np.zeros(m.nv)
+        mujoco.mj_mulJacTVec(m, d, qfrc, forces)
+        rot = d.xmat[self.pelvis].reshape(3, 3)
+        return np.concatenate([qfrc[:3], rot @ qfrc[3:6]])
+
+
+class _Balance(_Physics):
+    """The inverse-dynamics balance controller on the motor-driven variant of the humanoid."""
+
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts):
+        from emosim.sim.balance import BalanceController, ControlReference
+
+        super().__init__(model, qpos_ref, qvel_ref, fps, config)
+        cfg = config.balance
+        self.reference = ControlReference(model, qpos_ref, fps, contacts, cfg)
+        self.controller = BalanceController(model, self.reference, cfg)
+        self.substeps = max(1, int(round(1.0 / (cfg.control_hz * self.dt))))
+
+    def initial_state(self) -> None:
+        d = self.data
+        d.qpos[:] = self.qpos_ref[0]
+        d.qvel[:] = self.reference.qvel[0]  # the filtered reference's: no frame-to-frame jitter
+        mujoco.mj_forward(self.model, d)
+
+    def before_step(self, s: int) -> None:
+        pass
+
+    def step(self, s: int) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_step1(m, d)
+        if s % self.substeps == 0:
+            d.ctrl[:] = self.controller.compute(d, s * self.dt)
+        mujoco.mj_step2(m, d)
+        self.qp_failures = self.controller.qp_failures
 
 
 def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray | None = None,
-                 config: TrackConfig = TrackConfig(), spec=None) -> Rollout:
-    """`track` on plain arrays: qpos_ref (T, nq) at `fps`, optional qvel_ref (T, nv).
+                 config: TrackConfig = TrackConfig(), spec=None, contacts: np.ndarray | None = None) -> Rollout:
+    """`track` on plain arrays: qpos_ref (T, nq) at `fps`, optional qvel_ref (T, nv) and stance flags (T, 4).
 
-    `spec` (the model's MjSpec) is needed in `assist` mode to add the pelvis weld,
-    unless `model` already has it (see `assist_model`); default assets/humanoid.xml.
+    `spec` (the model's MjSpec) builds the assist and balance variants of the humanoid (default
+    assets/humanoid.xml; a scaled or fitted model needs its own spec). `model` itself is never
+    modified.
     """
-    import mujoco
-
-    if config.mode == "assist" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY) < 0:
-        plain = model
-        model = assist_model(spec)
-        # Without a spec the weld goes on the stock humanoid: a scaled or fitted model has the
-        # same nq/nv but other bodies, so compare what was built with what was given.
-        if not same_humanoid(plain, model):
-            raise SimulationError("assist mode: the model given is not the one its spec builds (nq "
-                                  f"{plain.nq} vs {model.nq}, or other body masses/offsets): pass the spec the "
-                                  "reference was made with (Reference.spec()), or a model from assist_model(spec)")
-
     start_wall = time.perf_counter()
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     if qpos_ref.ndim != 2 or qpos_ref.shape[1] != model.nq or qpos_ref.shape[0] < 2:
         raise ShapeError("reference qpos", f"(T >= 2, {model.nq})", qpos_ref.shape)
     if not np.isfinite(qpos_ref).all():
         raise SimulationError("reference qpos contains NaN or inf")
+    if not (np.isfinite(fps) and fps > 0):
+        raise SimulationError(f"reference fps {fps!r}: expected a positive frame rate")
     T = qpos_ref.shape[0]
     qvel_ref = finite_difference_qvel(model, qpos_ref, fps) if qvel_ref is None else np.asarray(qvel_ref, dtype=np.float64)
     if qvel_ref.shape != (T, model.nv):
         raise ShapeError("reference qvel", f"({T}, {model.nv})", qvel_ref.shape)
 
-    sites = _ids(model, mujoco.mjtObj.mjOBJ_SITE, HUMANOID_KEYPOINT_SITES)
-    touch = _ids(model, mujoco.mjtObj.mjOBJ_SENSOR, HUMANOID_TOUCH_SENSORS)
-    touch_adr = model.sensor_adr[touch]
-    feet = _ids(model, mujoco.mjtObj.mjOBJ_GEOM, HUMANOID_FOOT_GEOMS)
-    corner_signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    foot_half = model.geom_size[feet]  # boxes: half sizes
-    pelvis = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [HUMANOID_ROOT_BODY])[0]
-    tilt_body = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [_TILT_BODY])[0]
-    act_qadr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
-    nu = model.nu
-    data = mujoco.MjData(model)
-    dt = model.opt.timestep
-    mass = float(model.body_subtreemass[0])
-    gravity = float(np.linalg.norm(model.opt.gravity))
-
-    # Reference state initialisation.
-    data.qpos[:] = qpos_ref[0]
-    data.qvel[:] = qvel_ref[0]
-    data.ctrl[:] = qpos_ref[0, act_qadr]
-    mujoco.mj_forward(model, data)
-
-    weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, ASSIST_WELD)
-    if weld >= 0:
-        data.eq_active[weld] = config.mode == "assist"
-        if config.mode == "assist":
-            model.eq_solref[weld] = (1.0 / (2 * np.pi * config.assist_freq_hz), config.assist_damping_ratio)
-            mocap = model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY)]
-            # The weld holds the pelvis where it is relative to the target: start them together.
-            model.eq_data[weld, :] = 0.0
-            model.eq_data[weld, 6] = 1.0  # relative pose: identity quaternion
-            model.eq_data[weld, 10] = 1.0  # torquescale
-            data.mocap_pos[mocap] = qpos_ref[0, :3]
-            data.mocap_quat[mocap] = qpos_ref[0, 3:7]
-            mujoco.mj_forward(model, data)
-
-    def assist_wrench() -> np.ndarray:
-        """World-frame force and torque the weld puts on the pelvis (from the constraint forces)."""
-        if data.nefc == 0:
-            return np.zeros(6)
-        forces = np.where(data.efc_type[: data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY, data.efc_force[: data.nefc], 0.0)
-        qfrc = np.zeros(model.nv)
-        mujoco.mj_mulJacTVec(model, data, qfrc, forces)
-        rot = data.xmat[pelvis].reshape(3, 3)
-        return np.concatenate([qfrc[:3], rot @ qfrc[3:6]])
-
-    # Per-step targets, linearly interpolated between reference frames.
-    n_steps = int(round((T - 1) / fps / dt))
-    t_steps = np.arange(n_steps) * dt
-    pos = np.clip(t_steps * fps, 0, T - 1 - 1e-9)
-    i0 = pos.astype(int)
-    w = (pos - i0)[:, None]
-    ctrl_steps = (1 - w) * qpos_ref[i0][:, act_qadr] + w * qpos_ref[i0 + 1][:, act_qadr]
-    if config.mode == "assist":
-        mocap_pos_steps = (1 - w) * qpos_ref[i0, :3] + w * qpos_ref[i0 + 1, :3]
-        mocap_quat_steps = (1 - w) * qpos_ref[i0, 3:7] + w * qpos_ref[i0 + 1, 3:7]
-        mocap_quat_steps /= np.linalg.norm(mocap_quat_steps, axis=1, keepdims=True)
-    record_at = np.round(np.arange(1, T) / fps / dt).astype(int)  # step count at which frame k is due
-
-    rec = {k: [] for k in ("qpos", "qvel", "kp", "ctrl", "force", "wrench", "touch", "com", "corners")}
-
-    def record(wrench):
-        rec["qpos"].append(data.qpos.copy())
-        rec["qvel"].append(data.qvel.copy())
-        rec["kp"].append(data.site_xpos[sites].copy())
-        rec["ctrl"].append(data.ctrl.copy())
-        rec["force"].append(data.actuator_force.copy())
-        rec["wrench"].append(wrench.copy())
-        rec["touch"].append(data.sensordata[touch_adr].copy())
-        rec["com"].append(data.subtree_com[0].copy())
-        rot = data.geom_xmat[feet].reshape(-1, 3, 3)
-        local = corner_signs[None] * foot_half[:, None, :]
-        rec["corners"].append(data.geom_xpos[feet][:, None, :] + np.einsum("gij,gcj->gci", rot, local))
-
-    wrench = np.zeros(6)
-    record(wrench)
-    fell, time_to_fall, stop_reason = False, None, "completed"
-    steps_done = 0
     mode = config.mode
-    cos_limit = np.cos(np.radians(config.tilt_limit_deg))
-    bad_warnings = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+    plain = model
+    if mode == "assist":
+        sim_model = model if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY) >= 0 else assist_model(spec)
+        sim_model = _copy_model(sim_model) if sim_model is model else sim_model
+    elif mode == "balance":
+        from emosim.sim.balance import balance_model, is_balance_model
 
+        sim_model = _copy_model(model) if is_balance_model(model) else balance_model(spec)
+    else:
+        sim_model = _copy_model(model)
+    # Without a spec the variants are built on the stock humanoid: a scaled or fitted model has the
+    # same nq/nv but other bodies, so compare what was built with what was given.
+    if not same_humanoid(plain, sim_model):
+        raise SimulationError(f"{mode} mode: the model given is not the one its spec builds (nq {plain.nq} vs "
+                              f"{sim_model.nq}, or other body masses/offsets): pass the spec the reference was made "
+                              "with (Reference.spec())")
+
+    record = _Recorder(sim_model)
+    steps, fell, time_to_fall, reason, qp_failures = 0, False, None, "completed", 0
     if mode == "kinematic":
-        for k in range(1, T):
+        data = mujoco.MjData(sim_model)
+        for k in range(T):
             data.qpos[:] = qpos_ref[k]
             data.qvel[:] = qvel_ref[k]
-            data.ctrl[:] = qpos_ref[k, act_qadr]
-            mujoco.mj_forward(model, data)
-            record(wrench)
+            mujoco.mj_forward(sim_model, data)
+            record(data)
     else:
-        k = 1
-        for s in range(n_steps):
-            data.ctrl[:nu] = ctrl_steps[s]
-            if mode == "assist":
-                data.mocap_pos[mocap] = mocap_pos_steps[s]
-                data.mocap_quat[mocap] = mocap_quat_steps[s]
-            mujoco.mj_step(model, data)
-            steps_done += 1
-            if k < T and steps_done >= record_at[k - 1]:
-                if any(data.warning[wi].number > 0 for wi in bad_warnings) or not np.isfinite(data.qpos).all():
-                    names = [wi.name[7:] for wi in bad_warnings if data.warning[wi].number > 0]
-                    stop_reason = f"diverged at {k / fps:.3f} s: " + (", ".join(names) if names else "non-finite state")
-                    break
-                record(assist_wrench() if mode == "assist" else wrench)
-                if mode == "pd" and not fell:
-                    low = data.xpos[pelvis, 2] < config.fall_height_ratio * qpos_ref[k, 2]
-                    tilted = data.xmat[tilt_body, 8] < cos_limit
-                    if low or tilted:
-                        fell, time_to_fall = True, k / fps
-                        if config.stop_on_fall:
-                            stop_reason = "fell"
-                            break
-                k += 1
-        if fell and stop_reason == "completed":
-            stop_reason = "fell"
+        if mode == "balance":
+            physics = _Balance(sim_model, qpos_ref, qvel_ref, fps, config, contacts)
+        else:
+            physics = (_Assist if mode == "assist" else _PD)(sim_model, qpos_ref, qvel_ref, fps, config)
+        physics.initial_state()
+        steps, fell, time_to_fall, reason = physics.run(record)
+        qp_failures = physics.qp_failures
 
-    K = len(rec["qpos"])
-    qpos_arr = np.array(rec["qpos"])
+    K = len(record)
+    keypoints = record.array("kp")
+    keypoints_ref = reference_keypoints(sim_model, qpos_ref[:K])
+    if reason == "completed" and mode != "kinematic":
+        lost = tracking_outcome(keypoints, keypoints_ref, fps, config.tracking_threshold_mm, config.tracking_window_s)
+        if lost is not None:
+            reason = f"lost tracking at {lost:.2f} s"
+    mass = float(sim_model.body_subtreemass[0])
     return Rollout(
         mode=mode,
         fps=float(fps),
-        qpos=qpos_arr,
-        qvel=np.array(rec["qvel"]),
-        keypoints_world_m=np.array(rec["kp"]),
+        qpos=record.array("qpos"),
+        qvel=record.array("qvel"),
+        keypoints_world_m=keypoints,
         qpos_ref=qpos_ref[:K].copy(),
-        keypoints_ref_world_m=reference_keypoints(model, qpos_ref[:K]),
-        ctrl=np.array(rec["ctrl"]),
-        actuator_force=np.array(rec["force"]),
-        forcerange=model.actuator_forcerange.copy(),
-        residual_wrench=np.array(rec["wrench"]),
-        foot_touch_n=np.array(rec["touch"]),
-        com_world_m=np.array(rec["com"]),
-        foot_corners_world_m=np.array(rec["corners"]),
-        body_weight_n=mass * gravity,
+        keypoints_ref_world_m=keypoints_ref,
+        ctrl=record.array("ctrl"),
+        actuator_force=record.array("force"),
+        forcerange=sim_model.actuator_forcerange.copy(),
+        residual_wrench=record.array("wrench"),
+        push_force_n=record.array("push"),
+        foot_touch_n=record.array("touch"),
+        com_world_m=record.array("com"),
+        foot_corners_world_m=record.array("corners"),
+        body_weight_n=mass * float(np.linalg.norm(sim_model.opt.gravity)),
         fell=fell,
         time_to_fall_s=time_to_fall,
-        stop_reason=stop_reason,
-        physics_steps=steps_done,
+        stop_reason=reason,
+        physics_steps=steps,
         wall_time_s=time.perf_counter() - start_wall,
+        qp_failures=qp_failures,
+        tracking_threshold_mm=config.tracking_threshold_mm,
+        tracking_window_s=config.tracking_window_s,
     )
+
+
+def _copy_model(model):
+    """A private copy, so a rollout's settings (weld gains, ...) never leak into the caller's model."""
+    import copy
+
+    return copy.deepcopy(model)

@@ -1,0 +1,125 @@
+"""`BalanceConfig`: every gain, weight and threshold of the balance controller, typed and frozen."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from emosim.errors import ConfigError
+
+__all__ = ["BalanceConfig", "PASSIVE_DAMPING"]
+
+#: Passive joint damping (N m s/rad) of the motor-driven model variant, per joint group (the
+#: joint classes of assets/humanoid.xml). The stock model's damping (20-150 N m s/rad on the
+#: legs and trunk) is the derivative gain of its position servos; with torques from the
+#: controller it would cost 600-1200 N m at the knee and ankle of a 1.5 m/s swing, beyond the
+#: actuators' 300-400 N m, so the motor variant keeps only a small passive part.
+PASSIVE_DAMPING: dict[str, float] = {
+    "spine": 5.0, "neck": 1.0, "clavicle": 1.0, "shoulder": 1.0, "elbow": 0.5,
+    "wrist": 0.2, "hip": 5.0, "knee": 5.0, "ankle": 2.0, "toe": 0.5,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class BalanceConfig:
+    """The inverse-dynamics balance controller's settings.
+
+    Desired accelerations are reference acceleration + kp * error + kd * velocity error;
+    each task's squared residual is weighted (accelerations in m/s^2 or rad/s^2).
+
+    Attributes:
+        control_hz: QP solves per second (torques are held between solves).
+        cutoff_hz: low-pass cut-off (2nd-order Butterworth, zero phase) of the reference before
+            it is differentiated: retargeted mocap carries frame-to-frame jitter whose second
+            differences reach hundreds of rad/s^2.
+        resample_hz: references slower than this are first resampled to it by cubic splines.
+        joint_kp, joint_kd, w_joint: posture task on the 40 hinges.
+        orient_kp, orient_kd, w_orient: pelvis and thorax orientation in the world frame.
+        com_kp, com_kd, w_com: centre-of-mass acceleration, reached through the contact forces.
+        com_follows_feet: the centre-of-mass target moves by this fraction of the mean offset of
+            the feet on the floor from their reference footprints (low-passed, com_follow_tau_s):
+            the support is where the feet landed, not where the reference put them.
+        com_plan: track a re-planned centre of mass whose zero-moment point stays inside the
+            scheduled support shrunk by `com_margin_m` (emosim.sim.balance.complan) instead of
+            the reference's own, which may ask for a centre of pressure at the sole's edge.
+        swing_kp, swing_kd, w_swing: swing foot position and orientation.
+        w_stance_orient: stance foot orientation (kept flat when the reference foot is flat;
+            rolls with it at heel and toe off).
+        w_landing: corners of a landed foot that the reference has down but that do not touch
+            yet, pulled onto the floor (swing gains).
+        contact_kd, w_contact: stance contact points held still (their velocity damped).
+        w_force, w_torque, w_qdd: regularisation of pyramid coefficients (N), torques (N m),
+            accelerations.
+        mu: friction coefficient of the pyramids (the floor's is 1.0; less leaves a margin).
+        touch_m: a corner of a stance box lower than this over the floor carries force.
+        stance_height_m, stance_speed_mps: besides the reference's stance flags, a box is
+            scheduled down when its lowest reference corner is within stance_height_m of the
+            floor and its foot moves slower than stance_speed_mps (mocap stance detection
+            misses the first frames of a heel strike).
+        release_height_m: ... and a corner carries force only while the reference holds it lower
+            than this (the heel corners of a foot rolling onto its toes are released, or holding
+            them down fights the roll); release_lead_s: so much ahead of the reference (the
+            corner unloads before it has to lift).
+        clearance_m: extra swing-foot height at mid-swing (half a sine over the swing), so a
+            toe that the reference lifts 1 cm does not scuff.
+        place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
+            these gains times the centre-of-mass position (m) and velocity (m/s) error.
+        place_fwd_pos, place_fwd_vel: the same along the heading.
+        fall_height_ratio, tilt_limit_deg: fall criteria (as in TrackConfig).
+    """
+
+    control_hz: float = 500.0
+    cutoff_hz: float = 7.0
+    resample_hz: float = 120.0
+    joint_kp: float = 200.0
+    joint_kd: float = 28.0
+    w_joint: float = 1.0
+    orient_kp: float = 100.0
+    orient_kd: float = 20.0
+    w_orient: float = 10.0
+    com_kp: float = 100.0
+    com_kd: float = 20.0
+    w_com: float = 300.0
+    com_follows_feet: float = 0.0
+    com_follow_tau_s: float = 0.1
+    com_plan: bool = True
+    com_margin_m: float = 0.02
+    swing_kp: float = 200.0
+    swing_kd: float = 28.0
+    w_swing: float = 20.0
+    w_stance_orient: float = 100.0
+    w_landing: float = 100.0
+    contact_kd: float = 30.0
+    w_contact: float = 1.0e4
+    w_force: float = 1.0e-5
+    w_torque: float = 1.0e-5
+    w_qdd: float = 1.0e-6
+    mu: float = 0.7
+    touch_m: float = 0.003
+    stance_height_m: float = 0.02
+    stance_speed_mps: float = 0.75
+    release_height_m: float = 0.008
+    release_lead_s: float = 0.0
+    clearance_m: float = 0.04
+    place_lat_pos: float = 1.0
+    place_lat_vel: float = 0.5
+    place_fwd_pos: float = 0.5
+    place_fwd_vel: float = 0.2
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) and f.type != "bool" or value != value or value < 0:
+                raise ConfigError(f"BalanceConfig.{f.name} = {value!r}: expected a non-negative number")
+        if self.control_hz <= 0 or self.cutoff_hz <= 0 or self.resample_hz <= 0:
+            raise ConfigError("BalanceConfig: control_hz, cutoff_hz and resample_hz must be > 0")
+        if not 0 < self.mu <= 2:
+            raise ConfigError(f"BalanceConfig.mu = {self.mu!r}: expected a friction coefficient in (0, 2]")
+
+    def replace(self, **changes: Any) -> "BalanceConfig":
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved settings, JSON-ready."""
+        return dataclasses.asdict(self)

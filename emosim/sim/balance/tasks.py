@@ -1,0 +1,277 @@
+"""The balance controller's tasks: each gives weighted least-squares rows over the QP unknowns.
+
+The unknowns are x = [qdd (nv), rho (4 per contact point)]: generalized accelerations and the
+coefficients of each contact point's friction-pyramid edges. A task returns rows
+A x ~= b, split into the qdd columns (`jac`, or None) and the rho columns (`force`, or
+None); the QP adds weight * |A x - b|^2 to its cost. Desired accelerations follow one rule,
+reference acceleration + kp * error + kd * velocity error, in the world frame. As in mink's
+frame/COM/posture tasks, a new objective is a new class, not a new branch in the solver.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from emosim.constants import HUMANOID_ROOT_BODY
+from emosim.sim.balance.reference import FOOT_BODIES, ControlReference
+
+__all__ = ["StepContext", "TaskRows", "PostureTask", "OrientationTask", "ComTask", "SwingFootTask",
+           "StanceFootTask", "LandingTask", "ContactTask", "GRAVITY"]
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+@dataclasses.dataclass
+class StepContext:
+    """What every task reads at one control step.
+
+    Attributes:
+        model, data: the simulated humanoid (after mj_step1: kinematics, Jacobian terms, contacts).
+        ref: the prepared reference; frame: its nearest frame; s: its quantities at this time
+            (ControlReference.sample).
+        feet_down: (2,) whether each foot (right, left) has a contact point this step.
+        foot_points: (2,) how many contact points each foot has.
+        points: (nc, 3) contact points, world; point_body: (nc,) their bodies.
+        landing_points: (nl, 3) corners the schedule and reference put down that do not touch
+            yet, on boxes that do touch; landing_body: (nl,) their bodies.
+        jc: (3 nc, nv) contact point Jacobians; jc_dot_qd: (3 nc,) their bias accelerations.
+        basis: (3 nc, 4 nc) maps pyramid coefficients to point forces (world).
+        com, com_vel: whole-body centre of mass and its velocity, world.
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    ref: ControlReference
+    frame: int
+    s: dict
+    feet_down: np.ndarray
+    foot_points: np.ndarray
+    points: np.ndarray
+    point_body: np.ndarray
+    landing_points: np.ndarray
+    landing_body: np.ndarray
+    jc: np.ndarray
+    jc_dot_qd: np.ndarray
+    basis: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskRows:
+    """Rows `jac @ qdd + force @ rho ~= target` with a weight; `jac` or `force` may be None."""
+
+    name: str
+    weight: float
+    target: np.ndarray
+    jac: np.ndarray | None = None
+    force: np.ndarray | None = None
+
+
+def _rotation_error(q_ref: np.ndarray, q: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking orientation q to q_ref."""
+    err = np.zeros(3)
+    mujoco.mju_subQuat(err, q_ref, q)  # in q's frame
+    return rot @ err
+
+
+class _BodyJacobians:
+    """Reusable Jacobian buffers: position and rotation Jacobians of a body origin and their rates."""
+
+    def __init__(self, nv: int):
+        self.jacp, self.jacr = np.zeros((3, nv)), np.zeros((3, nv))
+        self.dotp, self.dotr = np.zeros((3, nv)), np.zeros((3, nv))
+
+    def body(self, model, data, body_id: int, position: bool = True) -> None:
+        mujoco.mj_jacBody(model, data, self.jacp if position else None, self.jacr, body_id)
+        mujoco.mj_jacDot(model, data, self.dotp if position else None, self.dotr, data.xpos[body_id], body_id)
+
+
+class PostureTask:
+    """Every hinge toward its reference angle: qdd_des = qdd_ref + kp (q_ref - q) + kd (qd_ref - qd)."""
+
+    name = "posture"
+
+    def __init__(self, kp: float, kd: float, weight: float):
+        self.kp, self.kd, self.weight = kp, kd, weight
+        self._err = None
+
+    def desired(self, ctx: StepContext) -> np.ndarray:
+        """(nv - 6,) desired hinge accelerations."""
+        m, d, s = ctx.model, ctx.data, ctx.s
+        if self._err is None:
+            self._err = np.zeros(m.nv)
+        mujoco.mj_differentiatePos(m, self._err, 1.0, d.qpos, s["qpos"])
+        return (s["qacc"][6:] + self.kp * self._err[6:]
+                + self.kd * (s["qvel"][6:] - d.qvel[6:]))
+
+
+class OrientationTask:
+    """A body's orientation in the world frame (pelvis, thorax): angular acceleration rows."""
+
+    def __init__(self, body: str, kp: float, kd: float, weight: float, nv: int):
+        self.body, self.kp, self.kd, self.weight = body, kp, kd, weight
+        self.name = f"{body}_orientation"
+        self._jac = _BodyJacobians(nv)
+
+    def rows(self, ctx: StepContext) -> TaskRows:
+        m, d, ref, s = ctx.model, ctx.data, ctx.ref, ctx.s
+        b = ref.body_ids[self.body]
+        self._jac.body(m, d, b, position=False)
+        err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
+        acc = (s[self.body + ".ang_acc"] + self.kp * err
+               + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ d.qvel))
+        return TaskRows(self.name, self.weight, acc - self._jac.dotr @ d.qvel, jac=self._jac.jacr.copy())
+
+
+class ComTask:
+    """Whole-body centre-of-mass acceleration, through the contact forces: sum f / m = a_des - g.
+
+    Newton's law makes this exact and cheap (no centre-of-mass Jacobian rate): the floating
+    base rows of the equations of motion tie the forces to the accelerations.
+    """
+
+    name = "com"
+
+    def __init__(self, kp: float, kd: float, weight: float, mass: float):
+        self.kp, self.kd, self.weight, self.mass = kp, kd, weight, mass
+
+    def desired(self, ctx: StepContext) -> np.ndarray:
+        s = ctx.s
+        return (s["com_acc"] + self.kp * (s["com"] - ctx.com)
+                + self.kd * (s["com_vel"] - ctx.com_vel))
+
+    def rows(self, ctx: StepContext) -> TaskRows | None:
+        nc = ctx.points.shape[0]
+        if nc == 0:
+            return None
+        total = ctx.basis.reshape(nc, 3, -1).sum(axis=0) / self.mass  # (3, 4 nc)
+        return TaskRows(self.name, self.weight, self.desired(ctx) - GRAVITY, force=total)
+
+
+class SwingFootTask:
+    """A foot in the air: its pose toward the reference foot pose, plus foot placement and clearance.
+
+    Foot placement (the QP alone cannot move where a foot lands): the target moves with the
+    centre-of-mass error, `lat_pos` / `lat_vel` across the heading and `fwd_pos` / `fwd_vel`
+    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference). Clearance adds
+    `clearance_m` * sin(pi phase) to the target height over the swing.
+    """
+
+    def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
+                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float):
+        self.side, self.body = side, FOOT_BODIES[side]
+        self.kp, self.kd, self.weight = kp, kd, weight
+        self.clearance_m = clearance_m
+        self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
+        self.name = f"{self.body}_swing"
+        self._jac = _BodyJacobians(nv)
+
+    def placement(self, ctx: StepContext) -> np.ndarray:
+        """(2,) horizontal offset of the swing target from the reference foot position, m."""
+        lat_pos, lat_vel, fwd_pos, fwd_vel = self.gains
+        s = ctx.s
+        heading = ctx.data.xmat[ctx.ref.body_ids[HUMANOID_ROOT_BODY]].reshape(3, 3)[:2, 0]
+        norm = np.linalg.norm(heading)
+        fwd = heading / norm if norm > 1e-9 else np.array([1.0, 0.0])
+        lat = np.array([-fwd[1], fwd[0]])
+        e = ctx.com[:2] - s["com"][:2]
+        v = ctx.com_vel[:2] - s["com_vel"][:2]
+        return fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
+
+    def rows(self, ctx: StepContext) -> list[TaskRows]:
+        if ctx.feet_down[self.side]:
+            return []
+        m, d, ref, s = ctx.model, ctx.data, ctx.ref, ctx.s
+        b = ref.body_ids[self.body]
+        self._jac.body(m, d, b)
+        target = s[self.body + ".pos"].copy()
+        target[:2] += self.placement(ctx)
+        phase = ref.swing_phase[ctx.frame, self.side]
+        if np.isfinite(phase):
+            target[2] += self.clearance_m * np.sin(np.pi * phase)
+        qd = d.qvel
+        lin = (s[self.body + ".lin_acc"] + self.kp * (target - d.xpos[b])
+               + self.kd * (s[self.body + ".lin"] - self._jac.jacp @ qd))
+        err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
+        ang = (s[self.body + ".ang_acc"] + self.kp * err
+               + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ qd))
+        return [TaskRows(self.name + "_position", self.weight, lin - self._jac.dotp @ qd, jac=self._jac.jacp.copy()),
+                TaskRows(self.name + "_orientation", self.weight, ang - self._jac.dotr @ qd, jac=self._jac.jacr.copy())]
+
+
+class StanceFootTask:
+    """A foot on the floor: its tilt follows the reference foot (flat, or rolling at heel / toe off).
+
+    The contact rows hold only the corners that touch; without this a foot standing on two
+    corners is free to roll, the cheapest way for the QP to serve the other tasks. Only the
+    rotation about the two horizontal world axes is asked for: a yaw of the reference foot on
+    the floor (a pivot, or mocap drift) would need the planted corners to slide.
+    """
+
+    def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int):
+        self.side, self.body = side, FOOT_BODIES[side]
+        self.kp, self.kd, self.weight = kp, kd, weight
+        self.name = f"{self.body}_stance_orientation"
+        self._jac = _BodyJacobians(nv)
+
+    def rows(self, ctx: StepContext) -> TaskRows | None:
+        if not ctx.feet_down[self.side] or self.weight <= 0:
+            return None
+        m, d, ref, s = ctx.model, ctx.data, ctx.ref, ctx.s
+        b = ref.body_ids[self.body]
+        self._jac.body(m, d, b, position=False)
+        # Feedback only: the reference's roll acceleration announces a heel lift that the contact
+        # rows do not allow until the schedule releases the heel; asking for it earlier only fights them.
+        err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
+        ang = self.kp * err + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ d.qvel)
+        return TaskRows(self.name, self.weight, (ang - self._jac.dotr @ d.qvel)[:2], jac=self._jac.jacr[:2].copy())
+
+
+class LandingTask:
+    """Corners the reference has on the floor but the body does not yet: brought down to it.
+
+    A foot that lands on one edge counts as down (its touching corners carry force), so the
+    swing task lets go of it; without this the rest of the sole may hover a centimetre up
+    while the other foot lifts, leaving the body on a line of support.
+    """
+
+    name = "landing"
+
+    def __init__(self, kp: float, kd: float, weight: float, nv: int, target_m: float = -0.001):
+        self.kp, self.kd, self.weight, self.target_m = kp, kd, weight, target_m
+        self._jacp, self._dotp = np.zeros((3, nv)), np.zeros((3, nv))
+
+    def rows(self, ctx: StepContext) -> TaskRows | None:
+        if self.weight <= 0 or ctx.landing_points.shape[0] == 0:
+            return None
+        m, d = ctx.model, ctx.data
+        n = ctx.landing_points.shape[0]
+        jac = np.zeros((n, m.nv))
+        target = np.zeros(n)
+        for k in range(n):
+            p, b = ctx.landing_points[k], ctx.landing_body[k]
+            mujoco.mj_jac(m, d, self._jacp, None, p, b)
+            mujoco.mj_jacDot(m, d, self._dotp, None, p, b)
+            jac[k] = self._jacp[2]
+            target[k] = self.kp * (self.target_m - p[2]) - self.kd * (self._jacp[2] @ d.qvel) - self._dotp[2] @ d.qvel
+        return TaskRows(self.name, self.weight, target, jac=jac)
+
+
+class ContactTask:
+    """Stance contact points stay still: J_c qdd + Jdot_c qd = -kd J_c qd."""
+
+    name = "contact"
+
+    def __init__(self, kd: float, weight: float):
+        self.kd, self.weight = kd, weight
+
+    def rows(self, ctx: StepContext) -> TaskRows | None:
+        if ctx.points.shape[0] == 0:
+            return None
+        vel = ctx.jc @ ctx.data.qvel
+        return TaskRows(self.name, self.weight, -self.kd * vel - ctx.jc_dot_qd, jac=ctx.jc)
