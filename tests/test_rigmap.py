@@ -229,6 +229,20 @@ def test_local_rule_follows_the_joint_rotation(tmp_path):
     np.testing.assert_allclose(out[:, i["HeadTop"]] - pos[:, i["Head"]], np.broadcast_to([0, 20, 0], (5, 3)), atol=1e-12)
 
 
+def test_rigid_rule_is_the_rest_offset_carried_by_the_joint(tmp_path):
+    pos, _ = _pose()
+    i = JOINT_INDEX
+    rest = np.zeros((len(JOINT_NAMES), 3))
+    rest[i["Head"]], rest[i["HeadTop"]] = [0, 0, 10], [0, 3, 14]  # 3 forward, 4 up of the head at rest
+    rot = np.broadcast_to(np.eye(3), pos.shape[:2] + (3, 3)).copy()
+    rot[:, i["Head"]] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # 90 deg about Z: local +Y -> world -X
+    rig = _emosim_rig_with(tmp_path, HeadTop={"rigid": ["Head", "HeadTop"]})
+    out = rig.apply(pos, rot, JOINT_NAMES, 0.01, rest_positions=rest)
+    np.testing.assert_allclose(out[:, i["HeadTop"]] - pos[:, i["Head"]], np.broadcast_to([-3, 0, 4], (5, 3)), atol=1e-12)
+    with pytest.raises(DataError, match="'rigid' rules, which need the rest pose"):
+        rig.apply(pos, rot, JOINT_NAMES, 0.01)
+
+
 # ---------------------------------------------------------------- validation
 BAD_RIGS = [
     ({"joints": {**{n: n for n in JOINT_NAMES}, "Tail": "x"}}, "unknown joint 'Tail'; expected one of Pelvis"),
@@ -240,7 +254,8 @@ BAD_RIGS = [
      "exactly one of 'k', 'length_m'"),
     ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": {"extend": ["a", "b"], "kk": 1}}}, "unknown key 'kk'"),
     ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": {"local": "a", "offset_m": [1, 2]}}}, "offset_m = [1, 2]; expected [x, y, z]"),
-    ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": {"mirror": "a"}}}, "expected exactly one of 'along', 'extend', 'local'"),
+    ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": {"mirror": "a"}}}, "expected exactly one of 'along', 'extend', 'local', 'rigid'"),
+    ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": {"rigid": ["a"]}}}, "rigid lists 1 names; expected 2"),
     ({"joints": {**{n: n for n in JOINT_NAMES}, "HeadTop": 3}}, "'HeadTop': 3; expected a source joint name"),
     ({"unit": "furlong", "joints": {n: n for n in JOINT_NAMES}}, "unit = 'furlong'; expected one of m, cm, mm, inch, cmu"),
     ({"up": "x", "joints": {n: n for n in JOINT_NAMES}}, "up = 'x'; expected one of y, z"),

@@ -15,6 +15,10 @@ it gives one rule:
 - ``{"local": "Hand_L", "offset_m": [0.18, 0, 0]}``: a point fixed in a source
   joint's own frame, for End Sites that a rig leaves at zero offset (it
   follows the joint's rotation, e.g. the head's nod, where "extend" would not).
+- ``{"rigid": ["LeftHand", "LeftHandIndex1_End"]}``: where the second joint
+  sits in the rest pose (all rotations zero), carried by the first joint's
+  frame: a finger tip that moves with the palm but not with the finger's own
+  curl, so the hand stays one rigid bone.
 
 Optional keys: "description", "detect" (source names that must all be present
 for the rig to be auto-detected), "unit" and "up" (the rig's known units and
@@ -35,11 +39,13 @@ import numpy as np
 from emosim.constants import JOINT_NAMES
 from emosim.data.bvh import UNIT_TO_M, UP_AXES
 from emosim.errors import ConfigError, DataError
+from emosim.io import atomic_write_text
 
-__all__ = ["JointRule", "RigMap", "RIGS_DIR", "rig_names", "load_rig", "load_rig_file"]
+__all__ = ["JointRule", "RigMap", "RIGS_DIR", "RULE_KINDS", "rig_names", "load_rig", "load_rig_file", "save_rig_file"]
 
 RIGS_DIR = Path(__file__).resolve().parent / "rigs"
-_KINDS = ("name", "along", "extend", "local")
+#: Rule kinds; a rule file spells "name" as a plain string.
+RULE_KINDS: tuple[str, ...] = ("name", "along", "extend", "local", "rigid")
 _UNITS = tuple(UNIT_TO_M)
 _UPS = UP_AXES
 
@@ -49,7 +55,7 @@ class JointRule:
     """How one emosim joint is computed from source joints.
 
     Attributes:
-        kind: "name", "along", "extend" or "local" (see the module docstring).
+        kind: one of `RULE_KINDS` (see the module docstring).
         sources: source joint names the rule reads.
         t: fraction of the polyline ("along").
         k: extension ratio ("extend"), or None when `length_m` is used.
@@ -63,6 +69,31 @@ class JointRule:
     k: float | None = None
     length_m: float | None = None
     offset_m: tuple[float, float, float] | None = None
+
+    def to_json(self) -> str | dict[str, Any]:
+        """The rule as a rig file writes it (a plain name, or an object)."""
+        if self.kind == "name":
+            return self.sources[0]
+        if self.kind == "along":
+            return {"along": list(self.sources), "t": self.t}
+        if self.kind == "extend":
+            return {"extend": list(self.sources), **({"k": self.k} if self.k is not None else {"length_m": self.length_m})}
+        if self.kind == "local":
+            return {"local": self.sources[0], "offset_m": list(self.offset_m or (0.0, 0.0, 0.0))}
+        return {"rigid": list(self.sources)}
+
+    def describe(self) -> str:
+        """One short line for reports, e.g. "along Hips..Spine t=0.5"."""
+        if self.kind == "name":
+            return self.sources[0]
+        if self.kind == "along":
+            return f"along {'..'.join(self.sources)} t={self.t:.3g}"
+        if self.kind == "extend":
+            how = f"k={self.k:.3g}" if self.k is not None else f"{self.length_m:.3g} m"
+            return f"extend {'->'.join(self.sources)} {how}"
+        if self.kind == "local":
+            return f"local {self.sources[0]} +[{', '.join(f'{v:.3g}' for v in self.offset_m or ())}] m"
+        return f"rigid {self.sources[1]} in {self.sources[0]}'s frame"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,15 +130,18 @@ class RigMap:
         names: tuple[str, ...] | list[str],
         metres_per_unit: float,
         source: str = "",
+        rest_positions: np.ndarray | None = None,
     ) -> np.ndarray:
         """Source-joint world positions to the 26 emosim joints.
 
         Args:
             positions: (T, J, 3) source world positions, file units and axes.
-            rotations: (T, J, 3, 3) source world rotations (for "local" rules).
+            rotations: (T, J, 3, 3) source world rotations (for "local" and "rigid" rules).
             names: J source joint names.
             metres_per_unit: file unit in metres (to scale length_m/offset_m).
             source: file name for error messages.
+            rest_positions: (J, 3) rest-pose positions (every rotation zero),
+                file units; needed by "rigid" rules only.
         Returns:
             (T, 26, 3) positions in file units and axes.
         """
@@ -115,6 +149,8 @@ class RigMap:
         if missing:
             raise DataError(f"{source or 'skeleton'}: rig {self.name!r} needs joints {', '.join(missing)} "
                             f"that the file lacks; it has {', '.join(names)}")
+        if rest_positions is None and any(r.kind == "rigid" for r in self.rules):
+            raise DataError(f"{source or 'skeleton'}: rig {self.name!r} has 'rigid' rules, which need the rest pose")
         idx = {n: i for i, n in enumerate(names)}
         P = np.asarray(positions, dtype=np.float64)
         out = np.empty((P.shape[0], len(JOINT_NAMES), 3))
@@ -131,11 +167,26 @@ class RigMap:
                 else:
                     n = np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
                     out[:, j] = pts[-1] + d / n * (rule.length_m / metres_per_unit)
-            else:  # local
+            elif rule.kind == "local":
                 R = np.asarray(rotations)[:, idx[rule.sources[0]]]
                 off = np.asarray(rule.offset_m) / metres_per_unit
                 out[:, j] = pts[0] + R @ off
+            else:  # rigid: at rest every joint frame is the file frame, so the rest difference is the local offset
+                R = np.asarray(rotations)[:, idx[rule.sources[0]]]
+                rest = np.asarray(rest_positions, dtype=np.float64)
+                out[:, j] = pts[0] + R @ (rest[idx[rule.sources[1]]] - rest[idx[rule.sources[0]]])
         return out
+
+    def to_json(self) -> dict[str, Any]:
+        """The map as a rig file holds it (`load_rig_file` reads it back to an equal map)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "detect": list(self.detect),
+            "unit": self.unit,
+            "up": self.up,
+            "joints": {n: r.to_json() for n, r in zip(JOINT_NAMES, self.rules)},
+        }
 
 
 def _along(points: list[np.ndarray], t: float) -> np.ndarray:
@@ -178,14 +229,16 @@ def _names(path: str, key: str, field: str, value: Any, count: int | None = None
 def _rule(path: str, key: str, value: Any) -> JointRule:
     if isinstance(value, str) and value:
         return JointRule("name", (value,))
+    objects = RULE_KINDS[1:]
     if not isinstance(value, dict):
         raise _bad(path, f"joint {key!r}: {value!r}; expected a source joint name or an object with one of "
-                         f"'along', 'extend', 'local'")
-    kinds = [k for k in ("along", "extend", "local") if k in value]
+                         f"{', '.join(repr(k) for k in objects)}")
+    kinds = [k for k in objects if k in value]
     if len(kinds) != 1:
-        raise _bad(path, f"joint {key!r}: {sorted(value)}; expected exactly one of 'along', 'extend', 'local'")
+        raise _bad(path, f"joint {key!r}: {sorted(value)}; expected exactly one of {', '.join(repr(k) for k in objects)}")
     kind = kinds[0]
-    allowed = {"along": {"along", "t"}, "extend": {"extend", "k", "length_m"}, "local": {"local", "offset_m"}}[kind]
+    allowed = {"along": {"along", "t"}, "extend": {"extend", "k", "length_m"}, "local": {"local", "offset_m"},
+               "rigid": {"rigid"}}[kind]
     extra = sorted(set(value) - allowed)
     if extra:
         raise _bad(path, f"joint {key!r}: unknown key {extra[0]!r} for an {kind!r} rule; expected {', '.join(sorted(allowed))}")
@@ -201,6 +254,8 @@ def _rule(path: str, key: str, value: Any) -> JointRule:
         if "k" in value:
             return JointRule("extend", srcs, k=_number(path, key, "k", value["k"], 0.0, 10.0))
         return JointRule("extend", srcs, length_m=_number(path, key, "length_m", value["length_m"], 0.0, 2.0))
+    if kind == "rigid":
+        return JointRule("rigid", _names(path, key, "rigid", value["rigid"], count=2))
     srcs = _names(path, key, "local", value["local"], count=1)
     off = value.get("offset_m")
     if not isinstance(off, list) or len(off) != 3:
@@ -253,6 +308,16 @@ def load_rig_file(path: str | os.PathLike) -> RigMap:
         raise _bad(p, f"description = {description!r}; expected a string")
     rules = tuple(_rule(p, n, joints[n]) for n in JOINT_NAMES)
     return RigMap(name, rules, tuple(detect), unit, up, description, p)
+
+
+def save_rig_file(rig: RigMap, path: str | os.PathLike) -> Path:
+    """Write a rig map as a JSON rig file, atomically, one joint per line; returns the path (pass it back with rig=)."""
+    path = Path(path)
+    data = rig.to_json()
+    head = ",\n".join(f"  {json.dumps(k)}: {json.dumps(v)}" for k, v in data.items() if k != "joints")
+    joints = ",\n".join(f"    {json.dumps(n)}: {json.dumps(r)}" for n, r in data["joints"].items())
+    atomic_write_text(path, f"{{\n{head},\n  \"joints\": {{\n{joints}\n  }}\n}}\n")
+    return path
 
 
 def rig_names() -> tuple[str, ...]:
