@@ -11,6 +11,7 @@ __all__ = [
     "DataError",
     "ShapeError",
     "ParseError",
+    "RigError",
     "ConfigError",
     "ModelError",
     "RetargetError",
@@ -42,6 +43,17 @@ class ParseError(DataError):
         self.path, self.line, self.message = str(path), line, message
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {message}")
+
+
+class RigError(DataError):
+    """A skeleton that cannot be mapped onto the 26 joints (no two legs, no spine, ...); names what is missing.
+
+    `reason` is the message without the file name, for callers that add their own context.
+    """
+
+    def __init__(self, message: str, reason: str | None = None):
+        self.reason = reason if reason is not None else message
+        super().__init__(message)
 
 
 class ConfigError(EmosimError, ValueError):

@@ -141,12 +141,11 @@ def test_cmu_and_xsens_maps_on_written_files(tmp_path, spec, rig, unit, up):
         if rule.kind == "name":
             np.testing.assert_allclose(clip.positions[:, JOINT_INDEX[j]], fk[:, parsed.index(rule.sources[0])], atol=1e-6)
     # Rules keep a rigid skeleton rigid, except where one emosim bone spans
-    # several source bones: CMU's neck (Neck > Neck1 > Head) and hand
-    # (Hand > FingerBase > Index1 > End Site).
+    # several source bones: CMU's neck (Neck > Neck1 > Head). Its hand tips
+    # are "rigid" rules, so finger motion does not bend the hand.
     lengths = bone_lengths(clip.positions)
     cv = lengths.std(axis=0) / lengths.mean(axis=0)
-    flexible = [k for k, (_, c) in enumerate(BONES) 
-                if rig == "cmu" and JOINT_NAMES[c] in ("Head", "RightHandTip", "LeftHandTip")]
+    flexible = [k for k, (_, c) in enumerate(BONES) if rig == "cmu" and JOINT_NAMES[c] == "Head"]
     assert np.delete(cv, flexible).max() < 1e-6
     assert bone_length_cv(clip.positions) < 0.01
     head_z = clip.positions[:, JOINT_INDEX["Head"], 2] - clip.positions[:, JOINT_INDEX["LeftFoot"], 2]

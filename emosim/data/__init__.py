@@ -7,7 +7,9 @@ from emosim.data.kinect import load_kinect_csv, write_kinect_csv
 from emosim.data.loaders import RIGS, load_clip
 from emosim.data.metrics import emotion_features, foot_skate_mps, inspect, mean_speed_mps
 from emosim.data.mvnx import load_mvnx, write_mvnx
-from emosim.data.rigmap import load_rig
+from emosim.data.riginfer import infer_rig
+from emosim.data.rigmap import load_rig, save_rig_file
+from emosim.data.rigresolve import resolve_rig
 from emosim.data.skeleton import bone_length_cv, bone_lengths, from_flat, to_flat, upper_body
 from emosim.data.synth import SUBJECTS, SynthConfig, synth_clip, synth_dataset, synth_kinect_clip
 
@@ -22,6 +24,7 @@ __all__ = [
     "emotion_features",
     "foot_skate_mps",
     "from_flat",
+    "infer_rig",
     "inspect",
     "load_clip",
     "load_kinect_csv",
@@ -29,6 +32,8 @@ __all__ = [
     "load_rig",
     "mean_speed_mps",
     "read_bvh",
+    "resolve_rig",
+    "save_rig_file",
     "synth_clip",
     "synth_dataset",
     "synth_kinect_clip",
