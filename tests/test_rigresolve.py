@@ -169,6 +169,42 @@ def test_unmappable_skeletons_say_what_is_missing(tmp_path, spec, words):
 
 
 # ----------------------------------------------------------------- CLI
+def test_inspect_prints_the_rig_report(tmp_path, capsys):
+    path = write_bvh(tmp_path / "mb.bvh", spec_bvh(CONVENTIONS["motionbuilder19"][0](), "cm"))
+    assert main(["data", "inspect", str(path), "--rig-report"]) == 0
+    out = capsys.readouterr().out
+    assert "rig inferred (inferred from the skeleton); unit cm, up y" in out
+    lines = [l for l in out.splitlines() if " <- " in l]
+    assert [l.split()[0] for l in lines] == list(JOINT_NAMES)
+    assert any(l.startswith("LeftToe ") and "LeftAnkle_End" in l and l.endswith("(end site)") for l in lines)
+    assert main(["data", "inspect", str(path), "--rig-report", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)["rig"]
+    assert report["joints"][I["LeftUpperArm"]] == {"joint": "LeftUpperArm", "rule": "LeftShoulder", "how": "name"}
+
+
+def test_convert_saves_the_rig_and_reads_it_back(tmp_path, capsys):
+    path = write_bvh(tmp_path / "r.bvh", spec_bvh(CONVENTIONS["rokoko"][0](), "m", seed=2))
+    rig_path, out = tmp_path / "rig" / "rokoko.json", tmp_path / "a.npz"
+    assert main(["data", "convert", str(path), "--out", str(out), "--save-rig", str(rig_path)]) == 0
+    assert "rig inferred (inferred)" in capsys.readouterr().out
+    assert load_rig_file(rig_path).name == "inferred"
+    again = tmp_path / "b.npz"
+    assert main(["data", "convert", str(path), "--out", str(again), "--rig", str(rig_path)]) == 0
+    np.testing.assert_array_equal(load_clip(again).positions, load_clip(out).positions)
+
+
+def test_cli_refuses_an_unmappable_skeleton_in_one_line(tmp_path, capsys):
+    path = write_bvh(tmp_path / "odd.bvh", spec_bvh(_without(lafan1(), "LeftShoulder"), "cm"))
+    out, rig_path = tmp_path / "odd.npz", tmp_path / "odd.json"
+    assert main(["data", "convert", str(path), "--out", str(out), "--save-rig", str(rig_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "by the names it lacks an arm" in err[0]
+    assert not out.exists() and not rig_path.exists()  # nothing half-mapped written
+    npz = rigid_clip().save(tmp_path / "c.npz")
+    assert main(["data", "inspect", str(npz), "--rig-report"]) == 2
+    assert "apply to .bvh files only" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_cmu_file_converts_with_the_cmu_map_and_retargets(tmp_path, capsys):
     path = _cmu(tmp_path, n_frames=8)
