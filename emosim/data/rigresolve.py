@@ -35,7 +35,7 @@ from emosim.data.riginfer import (
     reference_poses,
     toe_rule,
 )
-from emosim.data.rigmap import RigMap, load_rig
+from emosim.data.rigmap import JointRule, RigMap, load_rig
 from emosim.data.rigtree import RigTree
 from emosim.errors import DataError, RigError
 
@@ -285,7 +285,8 @@ def collapse_zero_bones(rig: RigMap, tree: RigTree, metres_per_unit: float, up: 
     return dataclasses.replace(rig, rules=tuple(rules)), notes
 
 
-def _toe(tree: RigTree, rules: list, ankle: int, up: str, metres_per_unit: float, source: str):
+def _toe(tree: RigTree, rules: list[JointRule], ankle: int, up: str, metres_per_unit: float,
+         source: str) -> JointRule:
     """A toe for the map's ankle, forward as its hips and shoulders say, read off the rest pose where it stands."""
     index = {n: i for i, n in enumerate(tree.names)}
     single = [index[rules[I].sources[0]] if rules[I].kind == "name" else None
