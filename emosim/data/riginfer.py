@@ -522,8 +522,8 @@ def infer_rig(bvh: Bvh, unit: str | None = None, up: str | None = None, tree: Ri
         notes.append(f"unit {unit}: from the head's height above the feet")
     mpu = UNIT_TO_M[unit]
     pos, rot, standing = reference_poses(tree, head, [leg["Foot"] for leg in legs], up)
-    notes.append("left, right and forward from the rest pose" if standing else
-                 "left, right and forward from the sampled frames (the rest pose is no standing pose)")
+    notes.append("geometry read off the rest pose (a standing pose)" if standing else
+                 "geometry read off the sampled frames (the rest pose is no standing pose)")
 
     left, side_note, arms, legs = _sides(tree, limbs, arms, legs, pos, up, source)
     notes.append(side_note)
