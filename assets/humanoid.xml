@@ -32,7 +32,9 @@
   instead of folding under that load. With 1000 N m/rad legs and trunk and 40 N m/rad toes the
   same clips tipped forward over the toes within 1-3 s.
   Only the floor collides with the body (contype/conaffinity): self-collision is left to the
-  reference motion, which comes from a real performer.
+  reference motion, which comes from a real performer. Contacts have a 5 ms time constant
+  (2.5 physics steps): at 10 ms the toe boxes of a walking body sank 13-15 mm into the floor
+  under push-off loads of 2-4 body weights; at 5 ms they sink 7-8 mm (issue 12).
 -->
 <mujoco model="emosim_humanoid">
   <compiler angle="degree" autolimits="true"/>
@@ -53,7 +55,7 @@
 
   <default>
     <joint type="hinge" limited="true" solreflimit="0.02 1"/>
-    <geom contype="0" conaffinity="0" condim="3" friction="1.0 0.02 0.002" solref="0.01 1" solimp="0.9 0.95 0.001"/>
+    <geom contype="0" conaffinity="0" condim="3" friction="1.0 0.02 0.002" solref="0.005 1" solimp="0.9 0.95 0.001"/>
     <position ctrllimited="false" forcelimited="true"/>
     <default class="limb">
       <geom material="body" contype="1" conaffinity="0"/>

@@ -1,11 +1,17 @@
-"""Speed of PD tracking and rendering against bare MuJoCo loops, measured in the same run.
+"""Speed of tracking and rendering against bare MuJoCo loops, measured in the same run.
 
-    python bench/sim.py [--seconds 10] [--size 640x480] [--frames 60]
+    python bench/sim.py [--seconds 10] [--size 640x480] [--frames 60] [--walk REF.npz]
 
 Prints physics steps/s of emosim.sim.track_arrays (pd and assist) against a raw
-mj_step loop on the same model and the same number of steps (goal >= 0.8x), and
-frames/s of emosim.render.render_video (with mp4 encoding overlapped) against a
-bare mujoco.Renderer loop at the same size (goal >= 0.9x).
+mj_step loop on the same model and the same number of steps (goal >= 0.8x); the
+balance controller's steps/s against raw mj_step on its motor model, its real-time
+factor (goal >= 1x: a 10 s walk in <= 10 s) and the share of time in the QP solver,
+on one core (BLAS threads pinned to 1), at 500 and 250 Hz control; and frames/s of
+emosim.render.render_video (with mp4 encoding overlapped) against a bare
+mujoco.Renderer loop at the same size (goal >= 0.9x).
+
+The balance walk is a synthetic neutral walk retargeted with the fast settings (made
+here, ~1 min), or --walk, a saved retarget.Reference.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ import tempfile
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one core: the goal is per core
+    os.environ.setdefault(_var, "1")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -65,11 +73,43 @@ def raw_render(model, qpos: np.ndarray, width: int, height: int) -> float:
     return len(qpos) / elapsed
 
 
+def balance_rows(walk_path: str | None, seconds: float) -> None:
+    """The balance controller on a walk: steps/s against raw mj_step on its model, real-time factor, QP share."""
+    from emosim.sim import track
+    from emosim.sim.balance import BalanceConfig, balance_model
+    from retarget import Reference, RetargetConfig, retarget
+
+    if walk_path:
+        ref = Reference.load(walk_path)
+    else:
+        import torch
+
+        from emosim.data.synth import synth_clip
+
+        torch.set_num_threads(1)
+        ref = retarget(synth_clip("neutral", "walk", duration_s=seconds, fps=60.0), config=RetargetConfig.fast())
+    motor = balance_model(ref.spec())
+    print(f"\nbalance controller on a {ref.duration_s if hasattr(ref, 'duration_s') else (ref.n_frames - 1) / ref.fps:.1f} s "
+          f"walk ({ref.n_frames} frames at {ref.fps:g} fps), one core")
+    print(f"{'what':<28}{'steps/s':>12}{'ratio':>9}{'real time':>11}{'QP share':>10}")
+    for hz in (500.0, 250.0):
+        cfg = TrackConfig(mode="balance", stop_on_fall=False, balance=BalanceConfig(control_hz=hz))
+        roll = track(ref, cfg)
+        base = raw_steps(motor, roll.physics_steps, np.zeros(motor.nu))
+        ours = roll.physics_steps / roll.wall_time_s
+        qp = roll.qp_seconds
+        print(f"{'raw mj_step (motor model)':<28}{base:>12.0f}{1.0:>9.2f}")
+        print(f"{f'balance, {hz:.0f} Hz control':<28}{ours:>12.0f}{ours / base:>9.2f}{roll.realtime_factor:>10.2f}x"
+              f"{qp / roll.wall_time_s:>10.2f}   ({roll.stop_reason}; goal >= 1x real time)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per physics run")
     parser.add_argument("--size", default="640x480")
     parser.add_argument("--frames", type=int, default=60, help="frames per render run")
+    parser.add_argument("--walk", default=None, help="a retarget.Reference .npz for the balance rows")
+    parser.add_argument("--walk-seconds", type=float, default=10.0, help="length of the synthetic walk made otherwise")
     args = parser.parse_args()
 
     model = load_model()
@@ -87,6 +127,8 @@ def main() -> None:
         ours, base = max(ours_runs), max(base_runs)
         print(f"{'raw mj_step (' + mode + ' model)':<28}{base:>12.0f}{1.0:>9.2f}")
         print(f"{'emosim track ' + mode:<28}{ours:>12.0f}{ours / base:>9.2f}   (goal >= 0.80; {roll.stop_reason})")
+
+    balance_rows(args.walk, args.walk_seconds)
 
     width, height = parse_size(args.size)
     frames = q[:: max(1, len(q) // args.frames)][: args.frames]

@@ -2,8 +2,9 @@
 
 synthesise (or load) -> train stand and walk RNNPBs (cached by data + config
 hash) -> recognition table (Case 2) -> generate every trained PB and the
-midpoints -> retarget -> track (pd, assist) -> plausibility report -> grid
-videos and single clips -> plots -> one static index.html linking everything.
+midpoints -> retarget -> track (balance, pd, assist) -> plausibility report ->
+grid videos and single clips of the balance controller's physics -> plots -> one
+static index.html linking everything.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ figcaption {{ font-size: 0.85em; color: #555; }} .grid {{ display: flex; flex-wr
 </style></head><body>
 <h1>emosim demo</h1>
 <p>Data: {data}. {mode} run, seed {seed}. Generated {when} in {seconds:.0f} s.
-Pipeline: clip (T, 26, 3) &rarr; RNNPB &rarr; clip &rarr; retarget &rarr; reference qpos &rarr; PD tracking &rarr; report / video.</p>
+Pipeline: clip (T, 26, 3) &rarr; RNNPB &rarr; clip &rarr; retarget &rarr; reference qpos &rarr; physics (balance controller) &rarr; report / video.</p>
 {sections}
 <p id="media-status" data-state="pending">Checking that every image and video loads&hellip;</p>
 <script>
@@ -157,6 +158,15 @@ window.addEventListener("load", function () {{
 </script>
 </body></html>
 """
+
+
+def _outcome(roll) -> str:
+    """A rollout's outcome in a few words: completed, or what stopped it."""
+    if roll.completed:
+        return "completed"
+    if roll.fell:
+        return f"fell at {roll.time_to_fall_s:.1f} s"
+    return roll.stop_reason
 
 
 def _figure(src: str, caption: str, video: bool = False) -> str:
@@ -206,7 +216,7 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
     from emosim.model.recognize import distance_table
     from emosim.plots import plot_feature_bars, plot_skeleton_strip
     from emosim.render import GridCell, render_grid, render_video
-    from emosim.sim import TrackConfig, model_and_spec, track
+    from emosim.sim import TrackConfig, model_and_spec
 
     start = time.time()
     out = Path(config.out_dir)
@@ -298,15 +308,19 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
     sections.append("<h2>3. Generation</h2><p>Features of every generated clip (trained PBs and midpoints):</p>"
                     + _html_table(gen_rows))
 
-    stage(f"5/{n_stages} retarget + track (pd, assist) + plausibility report")
+    stage(f"5/{n_stages} retarget + track (balance, pd, assist) + plausibility report")
     in_physics = [(k, v) for k, v in generated.items() if "+" not in k[1] or not config.quick]
-    refs, reports = {}, []
+    refs, reports, rollouts = {}, [], {}
     rcfg = RetargetConfig.fast() if config.quick else RetargetConfig()
+    # Whole rollouts (not stopped at a fall), so the videos show what happened.
+    report_config = ReportConfig(modes=("balance", "pd") if config.quick else ("balance", "pd", "assist"),
+                                 self_collision=not config.quick, track=TrackConfig(stop_on_fall=False))
     t0 = time.time()
     for (behaviour, name), (clip, pb) in in_physics:
         ref = retarget(clip, config=rcfg)
         refs[(behaviour, name)] = ref
-        reports.append(evaluate_reference(ref, ReportConfig(self_collision=not config.quick), name=f"{behaviour} {name}"))
+        rollouts[(behaviour, name)] = {}
+        reports.append(evaluate_reference(ref, report_config, name=f"{behaviour} {name}", rollouts=rollouts[(behaviour, name)]))
     sources = {}
     for behaviour in ("walk",) if config.quick else tuple(nets):
         for e in EMOTIONS:
@@ -316,7 +330,9 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
             src = src.resample(config.sim_fps) if src.fps > config.sim_fps else src
             ref = retarget(src, config=rcfg)
             sources[(behaviour, e)] = ref
-            reports.append(evaluate_reference(ref, ReportConfig(self_collision=not config.quick), name=f"{behaviour} {e} (source)"))
+            rollouts[("source", behaviour, e)] = {}
+            reports.append(evaluate_reference(ref, report_config, name=f"{behaviour} {e} (source)",
+                                              rollouts=rollouts[("source", behaviour, e)]))
     timings["physics"] = round(time.time() - t0, 2)
     atomic_write_json(out / "plausibility.json", reports)
     atomic_write_text(out / "plausibility.md", report_markdown(reports))
@@ -324,58 +340,77 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
     for r in reports:
         if r["name"].split(" ", 1)[1] in EMOTIONS and r["name"].startswith("walk"):
             bars[r["name"].split(" ")[1]] = {
-                "assist residual force (BW)": r["assist"]["residual_force_mean_bw"],
-                "pd time to fall (s)": r["pd"]["time_to_fall_s"],
-                "root residual, inverse dyn. (BW)": r["reference"]["root_residual_force_bw"],
-                "foot skate (cm/s)": r["reference"]["foot_skate_cm_s"],
+                "balance root-relative MPJPE (mm)": r["balance"]["mpjpe_root_relative_mm"],
+                "required residual (BW)": r["reference"]["required_residual_bw_mean"],
+                "pd time to fall (s)": r["pd"]["time_to_fall_s"] if r["pd"]["fell"] else r["duration_s"],
+                "foot skate (cm/s)": r["reference"]["foot_skate_cm_s_mean"],
             }
     if bars:
         plot_feature_bars(bars, out / "plausibility_walk.png", title="generated walks: plausibility per emotion")
-    key_rows = [{"motion": r["name"], "pd_time_to_fall_s": r["pd"]["time_to_fall_s"],
-                 "assist_force_bw": r["assist"]["residual_force_mean_bw"],
-                 "assist_mpjpe_mm": r["assist"]["mpjpe_mm"],
-                 "ref_root_residual_bw": r["reference"]["root_residual_force_bw"],
-                 "ref_foot_skate_cm_s": r["reference"]["foot_skate_cm_s"],
-                 "ref_penetration_mm": r["reference"]["penetration_mm"],
+    key_rows = [{"motion": r["name"], "balance": r["balance"]["stop_reason"],
+                 "balance_mpjpe_mm": r["balance"]["mpjpe_mm"],
+                 "balance_root_rel_mm": r["balance"]["mpjpe_root_relative_mm"],
+                 "required_residual_bw": r["reference"]["required_residual_bw_mean"],
+                 "pd": r["pd"]["stop_reason"],
+                 "assist": r["assist"]["stop_reason"] if "assist" in r else None,
+                 "assist_force_bw": r["assist"]["external_force_bw_mean"] if "assist" in r else None,
+                 "ref_root_residual_bw": r["reference"]["root_residual_force_bw_mean"],
+                 "ref_foot_skate_cm_s": r["reference"]["foot_skate_cm_s_mean"],
+                 "ref_penetration_mm_max": r["reference"]["penetration_mm_max"],
                  "ref_joint_limit_frac": r["reference"]["joint_limit_violation_frac"]} for r in reports]
-    sections.append("<h2>4. Physical plausibility</h2><p>Generated motions (RNNPB) and their source mocap side by side; "
-                    "full report: <a href=\"plausibility.md\">plausibility.md</a>, <a href=\"plausibility.json\">plausibility.json</a>.</p>"
+    sections.append("<h2>4. Physical plausibility</h2><p>Generated motions (RNNPB) and their source mocap side by side. "
+                    "<em>balance</em>: the humanoid executes the motion on its own actuators (inverse-dynamics balance "
+                    "controller, no force on the body); <em>completed</em> means it reached the end without falling and "
+                    "kept the root-relative error under 100 mm over every second. <em>required residual</em>: the outside "
+                    "force the reference itself needs, by the contact QP. Full report: "
+                    "<a href=\"plausibility.md\">plausibility.md</a>, <a href=\"plausibility.json\">plausibility.json</a>.</p>"
                     + (_figure("plausibility_walk.png", "Generated walks, per emotion") if bars else "")
                     + _html_table(key_rows))
 
-    stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips")
+    stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips, in physics")
     videos = []
 
-    def cell(key, ref_map):  # kinematic playback of a reference
-        ref = ref_map.get(key)
-        if ref is None:
+    def cell(key):  # the balance controller's rollout of a reference
+        ref, roll = refs.get(key), rollouts.get(key, {}).get("balance")
+        if ref is None or roll is None:
             return None
-        return GridCell(ref.model(), ref.qpos, ref.fps, label=f"{key[1]} {key[0]}", skeleton=ref.target_positions_m)
+        return GridCell(ref.model(), roll.qpos, ref.fps, label=f"{key[1]} {key[0]} | {_outcome(roll)}",
+                        skeleton=ref.target_positions_m[:roll.n_frames])
 
-    rows_gen = [[cell((b, e), refs) for b in ("stand", "walk")] for e in EMOTIONS]
+    rows_gen = [[cell((b, e)) for b in ("stand", "walk")] for e in EMOTIONS]
     if any(c for r in rows_gen for c in r):
         timed("video_grid", lambda: render_grid(out / "grid_trained.mp4", rows_gen, cell_size=config.cell_size,
                                                                shadows=not config.quick))
-        videos.append(("grid_trained.mp4", "Generated from each trained PB: rows emotions, columns stand / walk (kinematic playback, skeleton ghost beside)"))
+        videos.append(("grid_trained.mp4", "Generated from each trained PB, executed in physics by the balance controller: "
+                                           "rows emotions, columns stand / walk (skeleton ghost beside, outcome in the label)"))
     if not config.quick:
         mids = [k for k in refs if "+" in k[1] and k[0] == "walk"]
         if mids:
-            rows_mid = [[cell(k, refs)] for k in mids]
+            rows_mid = [[cell(k)] for k in mids]
             timed("video_midpoints", lambda: render_grid(out / "grid_midpoints_walk.mp4", rows_mid, cell_size=config.cell_size))
-            videos.append(("grid_midpoints_walk.mp4", "Walks generated from the ten PB midpoints ('interval' emotions)"))
+            videos.append(("grid_midpoints_walk.mp4", "Walks generated from the ten PB midpoints ('interval' emotions), in physics"))
+    size = (320, 240) if config.quick else (640, 480)
+
+    def single(stem: str, ref, roll, caption: str, note: str) -> None:
+        model, _ = model_and_spec(ref)
+        roll.save(out / f"{stem}_rollout.npz")  # what the video shows, frame by frame
+        timed(f"video_{stem}", lambda: render_video(out / f"{stem}.mp4", model, roll.qpos, fps=ref.fps, width=size[0],
+                                                    height=size[1], skeleton=ref.target_positions_m[:roll.n_frames],
+                                                    ghost_offset_m=(0.0, -0.9, 0.0),
+                                                    captions=f"{caption} | balance: {_outcome(roll)}", shadows=not config.quick))
+        videos.append((f"{stem}.mp4", f"{note} executed in physics by the balance controller ({_outcome(roll)}), "
+                                      "skeleton ghost beside"))
+
     for e in EMOTIONS[:1] if config.quick else EMOTIONS:
-        ref = refs.get(("walk", e))
-        if ref is None:
-            continue
-        model, spec = model_and_spec(ref)  # the body fitted to this reference, weld added from its spec
-        roll = track(ref, TrackConfig(mode="assist", stop_on_fall=False), model=model, spec=spec)
-        clip, pb = generated[("walk", e)]
-        size = (320, 240) if config.quick else (640, 480)
-        timed(f"video_{e}", lambda: render_video(out / f"walk_{e}_assist.mp4", model, roll.qpos, fps=ref.fps, width=size[0],
-                                                 height=size[1], skeleton=ref.target_positions_m, ghost_offset_m=(0.0, -0.9, 0.0),
-                                                 captions=f"{e} walk | PB ({pb[0]:.2f}, {pb[1]:.2f}) | assist",
-                                                 shadows=not config.quick))
-        videos.append((f"walk_{e}_assist.mp4", f"{e} walk tracked in physics (assist mode), skeleton ghost beside"))
+        ref, roll = refs.get(("walk", e)), rollouts.get(("walk", e), {}).get("balance")
+        if ref is not None and roll is not None:
+            clip, pb = generated[("walk", e)]
+            single(f"walk_{e}_balance", ref, roll, f"{e} walk | PB ({pb[0]:.2f}, {pb[1]:.2f})", f"Generated {e} walk")
+    # The mocap the network learned from, in the same physics: what a physically sound walk looks like.
+    e = EMOTIONS[0]
+    ref, roll = sources.get(("walk", e)), rollouts.get(("source", "walk", e), {}).get("balance")
+    if ref is not None and roll is not None:
+        single(f"source_walk_{e}_balance", ref, roll, f"{e} walk | source clip", f"Source {e} walk (training clip)")
     sections.append("<h2>5. Videos</h2>" + "".join(_figure(src, cap, video=True) for src, cap in videos))
 
     stage(f"7/{n_stages} summary")

@@ -45,7 +45,35 @@ def test_quick_demo_writes_every_referenced_file(quick_demo):
         info = video_info(quick_demo.parent / name)
         assert info["frames"] > 10 and info["width"] > 0
     report = json.loads((quick_demo.parent / "plausibility.json").read_text())
-    assert {"reference", "pd", "assist"} <= set(report[0])
+    assert {"reference", "balance", "pd"} <= set(report[0])
+
+
+@pytest.mark.slow
+def test_demo_videos_show_the_balance_rollouts_they_saved(quick_demo):
+    """Every single-clip video is physics (balance) and decodes to the frames of the rollout saved
+    beside it; the source walk, a physically sound motion, stays up in it: the pelvis within 10 cm
+    of the reference's all along, with no outside force."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    from emosim.sim import Rollout
+
+    videos = sorted(quick_demo.parent.glob("*_balance.mp4"))
+    assert {v.name for v in videos} >= {"walk_joy_balance.mp4", "source_walk_joy_balance.mp4"}
+    for video in videos:
+        roll = Rollout.load(video.with_name(video.stem + "_rollout.npz"))
+        assert roll.mode == "balance" and roll.n_frames > 10
+        assert roll.external_force_bw().max() == 0.0
+        frames = iio.imread(video)  # decoded, (N, H, W, 3)
+        expected = int(np.floor(roll.duration_s * 30.0 + 1e-9)) + 1
+        assert abs(frames.shape[0] - expected) <= 1, (frames.shape, expected)
+        # Every frame shows the humanoid: the body's skin colour covers part of each frame.
+        r, g, b = (frames[..., k].astype(int) for k in range(3))
+        skin = (r > 120) & (r > b + 40) & (g > b)
+        assert (skin.reshape(frames.shape[0], -1).mean(axis=1) > 0.002).all()
+    source = Rollout.load(quick_demo.parent / "source_walk_joy_balance_rollout.npz")
+    assert source.completed, source.stop_reason
+    assert np.abs(source.qpos[:, 2] - source.qpos_ref[:, 2]).max() < 0.10
 
 
 @pytest.mark.slow

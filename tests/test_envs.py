@@ -136,3 +136,30 @@ def test_vector_envs(qpos0, kind):
         assert np.isfinite(obs).all() and rew.shape == (2,)
     finally:
         vec.close()
+
+
+def test_balance_base_passes_the_checker_and_zero_action_is_the_controller_alone(qpos0):
+    from emosim.sim import TrackConfig, track
+
+    ref = _standing(qpos0, 240)
+    env = TrackEnv(ref, base="balance")
+    check_env(env)
+    env.reset(seed=0, options={"phase": 0.0})
+    qpos = [env.data.qpos.copy()]
+    for _ in range(20):
+        _, reward, te, tr, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert not te and info["qp_failures"] == 0 and reward > 0.9
+        qpos.append(env.data.qpos.copy())
+    # The same controller, the same physics, the same start: track(mode="balance") at the env's control times.
+    roll = track(ref, TrackConfig(mode="balance"))
+    frames = np.round(np.arange(21) * env.control_dt * ref.fps).astype(int)
+    np.testing.assert_allclose(np.array(qpos)[:, :3], roll.qpos[frames, :3], atol=1e-6)
+    # A residual does act: full torque on every joint drives the body off the reference.
+    env.reset(seed=0, options={"phase": 0.0})
+    for _ in range(10):
+        _, _, te, _, info = env.step(np.ones(env.action_space.shape, np.float32))
+        if te:
+            break
+    assert te or info["keypoint_error_m"] > 0.05
+    with pytest.raises(ConfigError, match="base 'walk'"):
+        TrackEnv(ref, base="walk")

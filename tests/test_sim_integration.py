@@ -2,8 +2,8 @@
 
 A standing performer is physically easy: retargeted with flat stance feet, it must
 stand in `pd` (no help) for the whole clip. A walk needs balance control that plain
-PD tracking lacks: it falls in `pd`, and `assist` carries it through with a
-residual force on the pelvis that is measured (and so is not zero).
+PD tracking lacks: tests/test_balance.py walks one in `balance` and shows `pd` falling
+and `assist` losing track of it.
 """
 
 from __future__ import annotations
@@ -38,13 +38,3 @@ def test_synthetic_stand_stays_up_in_pd(emotion, subject):
     # and the feet carry the body weight.
     assert np.abs(roll.qpos[:, 2] - roll.qpos_ref[:, 2]).max() < 0.05
     assert roll.foot_touch_n[-1].sum() == pytest.approx(roll.body_weight_n, rel=0.1)
-
-
-def test_synthetic_walk_falls_in_pd_but_completes_in_assist():
-    ref = _reference("joy", "walk")
-    pd = track(ref, TrackConfig(mode="pd"))
-    assert pd.fell and pd.stop_reason == "fell" and 0 < pd.time_to_fall_s < _SECONDS
-    assist = track(ref, TrackConfig(mode="assist"))
-    assert not assist.fell and assist.stop_reason == "completed" and assist.n_frames == ref.n_frames
-    force_n = np.linalg.norm(assist.residual_wrench[:, :3], axis=1)
-    assert force_n.mean() > 0.0

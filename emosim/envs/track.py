@@ -64,10 +64,19 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
     (the PB vector given as `pb`, else a one-hot of the reference's emotion over
     emosim.constants.EMOTIONS).
 
-    Action (Box(-1, 1, (40,))): PD target offsets from the next reference pose,
-    scaled to each joint's range: target = q_ref + action * action_scale * half
-    range, clipped to the range. NaN actions are replaced by 0 and out-of-range
-    actions clipped; info["action_fixed"] says so.
+    Action (Box(-1, 1, (40,))), by `base`:
+
+    - base="pd" (default): PD target offsets from the next reference pose, scaled to
+      each joint's range: target = q_ref + action * action_scale * half range,
+      clipped to the range. The body has no balance of its own: walks fall.
+    - base="balance": a torque residual on top of the balance controller
+      (emosim.sim.balance), which drives a motor-actuated variant of the humanoid
+      and keeps it walking by itself: tau = tau_controller + action * action_scale *
+      force limit, clipped to the force range. A zero action is the controller alone,
+      so an agent learns corrections (style, accuracy) instead of balance from scratch.
+
+    NaN actions are replaced by 0 and out-of-range actions clipped;
+    info["action_fixed"] says so.
 
     Reward: the weighted sum of pose exp(-2 |q - q_ref|^2), velocity
     exp(-0.1 |qd - qd_ref|^2), end-effector exp(-40 sum |p_e - p_e_ref|^2) (hands
@@ -99,8 +108,13 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
+        base: str = "pd",
+        balance_config: Any = None,
     ):
         self._check_render_mode(render_mode)
+        if base not in ("pd", "balance"):
+            raise ConfigError(f"base {base!r}: expected 'pd' or 'balance'")
+        self.base = base
         if reference is None:
             from emosim.envs.references import default_reference
 
@@ -119,8 +133,17 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
         self.max_keypoint_error_m = float(max_keypoint_error_m)
         self.weights = reward_weights
 
-        self._setup_humanoid(model_and_spec(reference)[0], control_fps)
+        model, spec = model_and_spec(reference)
         qpos_ref = np.asarray(reference.qpos, dtype=np.float64)
+        if base == "balance":
+            from emosim.sim.balance import BalanceConfig, ControlReference, balance_model
+
+            self.balance_config = balance_config if balance_config is not None else BalanceConfig()
+            model = balance_model(spec)
+            self._control_reference = ControlReference(model, qpos_ref, float(reference.fps),
+                                                       getattr(reference, "contacts", None), self.balance_config)
+            self._controller = None
+        self._setup_humanoid(model, control_fps)
         self.qpos_ref = resample_qpos(self.model, qpos_ref, float(reference.fps), 1.0 / self.control_dt)
         if self.qpos_ref.shape[0] < 3:
             raise ConfigError(f"reference too short: {qpos_ref.shape[0]} frames; need at least 3 control steps")
@@ -186,17 +209,42 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.qpos_ref[self._t]
         self.data.qvel[:] = self.qvel_ref[self._t]
-        self.data.ctrl[:] = self.qpos_ref[self._t, self._act_qadr]
+        if self.base == "balance":
+            from emosim.sim.balance import BalanceController
+
+            self.data.qvel[:] = self._control_reference.qvel[self._control_reference.frame(self._t * self.control_dt)]
+            self._controller = BalanceController(self.model, self._control_reference, self.balance_config)
+            self._substeps = max(1, int(round(1.0 / (self.balance_config.control_hz * self.model.opt.timestep))))
+            self.data.ctrl[:] = 0.0
+        else:
+            self.data.ctrl[:] = self.qpos_ref[self._t, self._act_qadr]
         mujoco.mj_forward(self.model, self.data)
         return self._obs(), {"frame": self._t}
 
+    def _step_balance(self, a: np.ndarray) -> None:
+        """One control period of the balance controller with the agent's torque residual added."""
+        m, d = self.model, self.data
+        lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+        residual = a * self.action_scale * np.maximum(np.abs(lo), np.abs(hi))
+        t0 = self._t * self.control_dt
+        for k in range(self.frame_skip):
+            mujoco.mj_step1(m, d)
+            if k % self._substeps == 0:
+                tau = self._controller.compute(d, t0 + k * m.opt.timestep)
+            d.ctrl[:] = np.clip(tau + residual, lo, hi)
+            mujoco.mj_step2(m, d)
+
     def step(self, action):
-        """Apply PD target offsets for one control period; returns (obs, reward, terminated, truncated, info)."""
+        """Apply the action for one control period; returns (obs, reward, terminated, truncated, info)."""
         a, fixed = fix_action(action, self.model.nu)
         info: dict[str, Any] = {"action_fixed": fixed}
-        target = self.qpos_ref[self._ref_index(1), self._act_qadr] + a * self.action_scale * self._half
-        self.data.ctrl[:] = np.clip(target, self._lo, self._hi)
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        if self.base == "balance":
+            self._step_balance(a)
+            info["qp_failures"] = self._controller.qp_failures
+        else:
+            target = self.qpos_ref[self._ref_index(1), self._act_qadr] + a * self.action_scale * self._half
+            self.data.ctrl[:] = np.clip(target, self._lo, self._hi)
+            mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._t += 1
         terminated, reason = False, None
         if self._diverged():

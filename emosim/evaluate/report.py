@@ -132,6 +132,7 @@ def evaluate_arrays(
     config: ReportConfig = ReportConfig(),
     spec=None,
     contacts: np.ndarray | None = None,
+    rollouts: dict[str, Rollout] | None = None,
 ) -> dict[str, Any]:
     """The plausibility report of a reference (T, nq) at `fps` on `model`.
 
@@ -145,6 +146,7 @@ def evaluate_arrays(
             variants (default: assets/humanoid.xml).
         contacts: (T, 4) stance flags of the reference (retarget.Reference.contacts), for the
             balance controller's schedule and the feasibility QP; None: from the heights alone.
+        rollouts: if given, filled with mode -> Rollout (to render or save what was measured).
     """
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     kin = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, config=TrackConfig(mode="kinematic"))
@@ -172,7 +174,7 @@ def evaluate_arrays(
 
     for mode in config.modes:
         roll = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, spec=spec, contacts=contacts,
-                            config=config.track.replace(mode=mode, stop_on_fall=True))
+                            config=config.track.replace(mode=mode))
         section = rollout_summary(roll, qpos_ref.shape[0])
         if not roll.fell:
             section["time_to_fall_s"] = None
@@ -184,16 +186,23 @@ def evaluate_arrays(
             section["external_torque_bw_m_mean"] = float(torque.mean())
             section["external_torque_bw_m_max"] = float(torque.max())
         report[mode] = section
+        if rollouts is not None:
+            rollouts[mode] = roll
     return report
 
 
-def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: str | None = None) -> dict[str, Any]:
-    """The report of a retarget.Reference (anything with qpos, fps, optional qvel and bone_scales)."""
+def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: str | None = None,
+                       rollouts: dict[str, Rollout] | None = None) -> dict[str, Any]:
+    """The report of a retarget.Reference (anything with qpos, fps, optional qvel, contacts and bone_scales).
+
+    `rollouts`, if given, is filled with mode -> Rollout.
+    """
     model, spec = model_and_spec(reference)
     if name is None:
         name = Path(getattr(reference, "source", "") or "").stem
     return evaluate_arrays(model, reference.qpos, reference.fps, qvel_ref=getattr(reference, "qvel", None),
-                           name=name, config=config, spec=spec, contacts=getattr(reference, "contacts", None))
+                           name=name, config=config, spec=spec, contacts=getattr(reference, "contacts", None),
+                           rollouts=rollouts)
 
 
 def reference_feasibility_summary(model, qpos_ref: np.ndarray, fps: float, contacts: np.ndarray | None,

@@ -53,6 +53,7 @@ class Rollout:
         physics_steps: number of mj_step calls.
         wall_time_s: seconds the rollout took.
         qp_failures: balance-controller QP solves that failed (the previous torques were held).
+        qp_seconds: wall-clock seconds the balance controller spent in its QP solver.
         tracking_threshold_mm, tracking_window_s: the tracking rule the stop_reason applied.
     """
 
@@ -78,6 +79,7 @@ class Rollout:
     physics_steps: int
     wall_time_s: float
     qp_failures: int = 0
+    qp_seconds: float = 0.0
     tracking_threshold_mm: float = 100.0
     tracking_window_s: float = 1.0
 
@@ -137,7 +139,7 @@ class Rollout:
         except Exception as exc:
             raise DataError(f"{path}: cannot read rollout ({exc})") from exc
         scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
-                   "wall_time_s": float, "qp_failures": int, "fell": bool, "tracking_threshold_mm": float,
+                   "wall_time_s": float, "qp_failures": int, "qp_seconds": float, "fell": bool, "tracking_threshold_mm": float,
                    "tracking_window_s": float}
         for n, kind in scalars.items():
             values[n] = kind(values[n])

@@ -193,6 +193,7 @@ class _Physics:
         push = config.push
         self.push_body = None if push is None else _ids(model, mujoco.mjtObj.mjOBJ_BODY, [push.body])[0]
         self.qp_failures = 0
+        self.qp_seconds = 0.0
 
     def initial_state(self) -> None:
         d = self.data
@@ -342,6 +343,7 @@ class _Balance(_Physics):
             d.ctrl[:] = self.controller.compute(d, s * self.dt)
         mujoco.mj_step2(m, d)
         self.qp_failures = self.controller.qp_failures
+        self.qp_seconds = self.controller.solve_seconds
 
 
 def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray | None = None,
@@ -384,7 +386,7 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
                               "with (Reference.spec())")
 
     record = _Recorder(sim_model)
-    steps, fell, time_to_fall, reason, qp_failures = 0, False, None, "completed", 0
+    steps, fell, time_to_fall, reason, qp_failures, qp_seconds = 0, False, None, "completed", 0, 0.0
     if mode == "kinematic":
         data = mujoco.MjData(sim_model)
         for k in range(T):
@@ -399,7 +401,7 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
             physics = (_Assist if mode == "assist" else _PD)(sim_model, qpos_ref, qvel_ref, fps, config)
         physics.initial_state()
         steps, fell, time_to_fall, reason = physics.run(record)
-        qp_failures = physics.qp_failures
+        qp_failures, qp_seconds = physics.qp_failures, physics.qp_seconds
 
     K = len(record)
     keypoints = record.array("kp")
@@ -432,6 +434,7 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
         physics_steps=steps,
         wall_time_s=time.perf_counter() - start_wall,
         qp_failures=qp_failures,
+        qp_seconds=qp_seconds,
         tracking_threshold_mm=config.tracking_threshold_mm,
         tracking_window_s=config.tracking_window_s,
     )

@@ -36,6 +36,9 @@ class BalanceConfig:
         joint_kp, joint_kd, w_joint: posture task on the 40 hinges.
         orient_kp, orient_kd, w_orient: pelvis and thorax orientation in the world frame.
         com_kp, com_kd, w_com: centre-of-mass acceleration, reached through the contact forces.
+        com_max_feedback: the centre-of-mass feedback's horizontal part is capped at this (m/s^2).
+        angmom_gain, w_angmom: the contact forces' moment about the centre of mass asks
+            dL/dt = angmom_gain * (L_ref - L) (per unit mass).
         com_follows_feet: the centre-of-mass target moves by this fraction of the mean offset of
             the feet on the floor from their reference footprints (low-passed, com_follow_tau_s):
             the support is where the feet landed, not where the reference put them.
@@ -48,6 +51,7 @@ class BalanceConfig:
         w_landing: corners of a landed foot that the reference has down but that do not touch
             yet, pulled onto the floor (swing gains).
         contact_kd, w_contact: stance contact points held still (their velocity damped).
+        hard_contacts: hold them as equality constraints of the QP instead of a weighted task.
         w_force, w_torque, w_qdd: regularisation of pyramid coefficients (N), torques (N m),
             accelerations.
         mu: friction coefficient of the pyramids (the floor's is 1.0; less leaves a margin).
@@ -80,6 +84,9 @@ class BalanceConfig:
     com_kp: float = 100.0
     com_kd: float = 20.0
     w_com: float = 300.0
+    com_max_feedback: float = 1.0e9
+    angmom_gain: float = 10.0
+    w_angmom: float = 0.0
     com_follows_feet: float = 0.0
     com_follow_tau_s: float = 0.1
     com_plan: bool = True
@@ -91,6 +98,7 @@ class BalanceConfig:
     w_landing: float = 100.0
     contact_kd: float = 30.0
     w_contact: float = 1.0e4
+    hard_contacts: bool = False
     w_force: float = 1.0e-5
     w_torque: float = 1.0e-5
     w_qdd: float = 1.0e-6

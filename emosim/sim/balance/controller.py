@@ -26,6 +26,7 @@ from emosim.sim.balance.config import BalanceConfig
 from emosim.sim.balance.model import is_balance_model
 from emosim.sim.balance.reference import BOX_FOOT, FOOT_BODIES, ControlReference, box_bottom_corners
 from emosim.sim.balance.tasks import (
+    AngularMomentumTask,
     ComTask,
     ContactTask,
     LandingTask,
@@ -81,7 +82,7 @@ class BalanceController:
         self.damping_dt = model.opt.timestep * model.dof_damping if implicit else np.zeros(nv)
         c = config
         self.posture = PostureTask(c.joint_kp, c.joint_kd, c.w_joint)
-        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass)
+        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass, c.com_max_feedback)
         self.tasks = [
             OrientationTask(HUMANOID_ROOT_BODY, c.orient_kp, c.orient_kd, c.w_orient, nv),
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),
@@ -91,6 +92,7 @@ class BalanceController:
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
             self.com_task,
+            AngularMomentumTask(c.angmom_gain, c.w_angmom, self.mass),
         ]
         self.M = np.zeros((nv, nv))
         self._jacp, self._dotp = np.zeros((3, nv)), np.zeros((3, nv))
@@ -153,6 +155,7 @@ class BalanceController:
         for k in range(nc):
             basis[3 * k:3 * k + 3, 4 * k:4 * k + 4] = self.basis
         mujoco.mj_jacSubtreeCom(m, data, self._comp, self.root)
+        mujoco.mj_subtreeVel(m, data)
         sample = ref.sample(t)
         if self.config.com_follows_feet > 0 and feet.any():
             # Where the feet really are: a foot placed off its reference footprint moves the
@@ -166,7 +169,7 @@ class BalanceController:
         sample["com"][:2] += self._com_offset
         return StepContext(m, data, ref, frame, sample, feet > 0, feet, points, bodies, landing, landing_bodies,
                            jc, jc_dot_qd, basis,
-                           data.subtree_com[self.root].copy(), self._comp @ data.qvel)
+                           data.subtree_com[self.root].copy(), self._comp @ data.qvel, data.subtree_angmom[self.root].copy())
 
     # ------------------------------------------------------------------ QP
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:
@@ -199,6 +202,14 @@ class BalanceController:
         lower = np.concatenate([np.full(nv, -_INF), np.zeros(nr), -h[:6], self.force_lo - t0])
         sense = np.zeros(nx + 6 + m.nu, dtype=np.int32)
         sense[nx:nx + 6] = 5  # equality
+        if c.hard_contacts and nc:
+            # Contact points still as equalities (soft in DAQP's sense 8 would also do): no task can buy
+            # its residual by sliding or pressing a planted corner.
+            target = -c.contact_kd * (ctx.jc @ data.qvel) - ctx.jc_dot_qd
+            A = np.vstack([A, np.hstack([ctx.jc, np.zeros((3 * nc, nr))])])
+            upper = np.concatenate([upper, target])
+            lower = np.concatenate([lower, target])
+            sense = np.concatenate([sense, np.full(3 * nc, 5, dtype=np.int32)])
         x, ok = self._solve(H, f, A, upper, lower, sense, nc)
         if not ok:
             self.qp_failures += 1

@@ -96,6 +96,7 @@ class ControlReference:
         com, com_vel, com_acc: (T, 3) the centre of mass the controller tracks, world, m: the
             re-planned path (config.com_plan, emosim.sim.balance.complan) or the reference's own.
         com_reference: (T, 3) the reference's own centre of mass.
+        angmom: (T, 3) the reference's angular momentum about its centre of mass, kg m^2/s.
         pos, quat, lin, ang, lin_acc, ang_acc: dicts over TRACKED_BODIES of (T, 3) / (T, 4) body
             origin, orientation (w x y z), linear and angular velocity and acceleration, world.
         box_low: (T, 4) height of each foot box's lowest corner, m.
@@ -136,6 +137,7 @@ class ControlReference:
         self.lin = {n: np.zeros((T, 3)) for n in ids}
         self.ang = {n: np.zeros((T, 3)) for n in ids}
         self.com = np.zeros((T, 3))
+        self.angmom = np.zeros((T, 3))
         self.corner_height = np.zeros((T, 4, 4))
         jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         for t in range(T):
@@ -143,6 +145,10 @@ class ControlReference:
             mujoco.mj_kinematics(model, data)
             mujoco.mj_comPos(model, data)
             self.com[t] = data.subtree_com[ids[HUMANOID_ROOT_BODY]]
+            data.qvel[:] = self.qvel[t]
+            mujoco.mj_comVel(model, data)
+            mujoco.mj_subtreeVel(model, data)
+            self.angmom[t] = data.subtree_angmom[ids[HUMANOID_ROOT_BODY]]
             for n, b in ids.items():
                 self.pos[n][t] = data.xpos[b]
                 self.quat[n][t] = data.xquat[b]
@@ -168,6 +174,9 @@ class ControlReference:
         else:
             src = np.minimum(np.round(np.arange(T) / self.fps * fps0).astype(int), T0 - 1)
             flags = contacts[src]
+        # Slow: the foot (its ankle) moves slower than stance_speed_mps. Judging each box by its own
+        # lowest corner instead keeps a pushing-off toe box down too long (measured: two Bandai walks
+        # that complete with this rule fall with that one).
         slow = np.stack([np.linalg.norm(self.lin[FOOT_BODIES[BOX_FOOT[b]]][:, :2], axis=1) < config.stance_speed_mps
                          for b in range(4)], axis=1)
         # A corner the reference lifts within `release_lead_s` is let go already: a heel held down
@@ -189,7 +198,8 @@ class ControlReference:
     def _pack(self) -> None:
         """One (T, D) array of every interpolated quantity, so a control step interpolates once."""
         parts: list[tuple[str, np.ndarray]] = [("qpos", self.qpos), ("qvel", self.qvel), ("qacc", self.qacc),
-                                               ("com", self.com), ("com_vel", self.com_vel), ("com_acc", self.com_acc)]
+                                               ("com", self.com), ("com_vel", self.com_vel), ("com_acc", self.com_acc),
+                                               ("angmom", self.angmom)]
         for n in self.body_ids:
             parts += [(f"{n}.pos", self.pos[n]), (f"{n}.quat", self.quat[n]), (f"{n}.lin", self.lin[n]),
                       (f"{n}.ang", self.ang[n]), (f"{n}.lin_acc", self.lin_acc[n]), (f"{n}.ang_acc", self.ang_acc[n])]
@@ -203,7 +213,7 @@ class ControlReference:
     def sample(self, t: float) -> dict[str, np.ndarray]:
         """Every quantity at time t, linearly interpolated (quaternions re-normalised): name -> array.
 
-        Names: qpos, qvel, qacc, com, com_vel, com_acc and, per tracked body B, "B.pos",
+        Names: qpos, qvel, qacc, com, com_vel, com_acc, angmom and, per tracked body B, "B.pos",
         "B.quat", "B.lin", "B.ang", "B.lin_acc", "B.ang_acc".
         """
         i, w = self.index(t)

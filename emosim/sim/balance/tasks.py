@@ -18,7 +18,7 @@ import numpy as np
 from emosim.constants import HUMANOID_ROOT_BODY
 from emosim.sim.balance.reference import FOOT_BODIES, ControlReference
 
-__all__ = ["StepContext", "TaskRows", "PostureTask", "OrientationTask", "ComTask", "SwingFootTask",
+__all__ = ["StepContext", "TaskRows", "PostureTask", "OrientationTask", "ComTask", "AngularMomentumTask", "SwingFootTask",
            "StanceFootTask", "LandingTask", "ContactTask", "GRAVITY"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -40,6 +40,7 @@ class StepContext:
         jc: (3 nc, nv) contact point Jacobians; jc_dot_qd: (3 nc,) their bias accelerations.
         basis: (3 nc, 4 nc) maps pyramid coefficients to point forces (world).
         com, com_vel: whole-body centre of mass and its velocity, world.
+        angmom: (3,) the body's angular momentum about its centre of mass, world, kg m^2/s.
     """
 
     model: mujoco.MjModel
@@ -58,6 +59,7 @@ class StepContext:
     basis: np.ndarray
     com: np.ndarray
     com_vel: np.ndarray
+    angmom: np.ndarray
 
 
 
@@ -137,13 +139,17 @@ class ComTask:
 
     name = "com"
 
-    def __init__(self, kp: float, kd: float, weight: float, mass: float):
-        self.kp, self.kd, self.weight, self.mass = kp, kd, weight, mass
+    def __init__(self, kp: float, kd: float, weight: float, mass: float, max_feedback: float = np.inf):
+        self.kp, self.kd, self.weight, self.mass, self.max_feedback = kp, kd, weight, mass, max_feedback
 
     def desired(self, ctx: StepContext) -> np.ndarray:
         s = ctx.s
-        return (s["com_acc"] + self.kp * (s["com"] - ctx.com)
-                + self.kd * (s["com_vel"] - ctx.com_vel))
+        feedback = self.kp * (s["com"] - ctx.com) + self.kd * (s["com_vel"] - ctx.com_vel)
+        # A large error asks for more than the feet can give; the QP would buy it by throwing the trunk.
+        horizontal = np.linalg.norm(feedback[:2])
+        if horizontal > self.max_feedback:
+            feedback[:2] *= self.max_feedback / horizontal
+        return s["com_acc"] + feedback
 
     def rows(self, ctx: StepContext) -> TaskRows | None:
         nc = ctx.points.shape[0]
@@ -151,6 +157,35 @@ class ComTask:
             return None
         total = ctx.basis.reshape(nc, 3, -1).sum(axis=0) / self.mass  # (3, 4 nc)
         return TaskRows(self.name, self.weight, self.desired(ctx) - GRAVITY, force=total)
+
+
+class AngularMomentumTask:
+    """Centroidal angular momentum toward the reference's, through the contact forces.
+
+    Gravity has no moment about the centre of mass, so the rate of the body's angular
+    momentum L about it is the contact forces' moment: dL/dt = sum (p - c) x f, linear in the
+    pyramid coefficients. Asking dL/dt = k (L_ref - L) keeps the QP from buying a centre-of-
+    mass acceleration by flinging the trunk (a moment it would pay for later), and damps the
+    body's spin after a disturbance. Rows per unit mass (m^2/s^2), like the centre-of-mass task.
+    """
+
+    name = "angular_momentum"
+
+    def __init__(self, gain: float, weight: float, mass: float):
+        self.gain, self.weight, self.mass = gain, weight, mass
+
+    def rows(self, ctx: StepContext) -> TaskRows | None:
+        nc = ctx.points.shape[0]
+        if nc == 0 or self.weight <= 0:
+            return None
+        r = ctx.points - ctx.com  # (nc, 3)
+        skew = np.zeros((nc, 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+        per_point = ctx.basis.reshape(nc, 3, -1)  # rows of each point's force
+        moment = np.einsum("kij,kjn->in", skew, per_point) / self.mass  # (3, 4 nc)
+        target = self.gain * (ctx.s["angmom"] - ctx.angmom) / self.mass
+        return TaskRows(self.name, self.weight, target, force=moment)
 
 
 class SwingFootTask:
