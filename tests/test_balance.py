@@ -212,3 +212,19 @@ def test_pd_falls_and_assist_is_not_completed_on_the_same_walk(synthetic_walk):
     assist = track(synthetic_walk, TrackConfig(mode="assist"))
     assert not assist.completed and assist.stop_reason.startswith("lost tracking at ")
     assert assist.external_force_bw().mean() > 0.05
+
+
+def test_bridged_schedule_never_has_flight_while_a_corner_is_down(synthetic_walk):
+    # A strict speed rule drops boxes whose reference corners are still on the floor; bridging
+    # keeps a box in stance wherever the reference has a corner down and no box would be.
+    m = balance_model(synthetic_walk.spec())
+    strict = dict(stance_speed_mps=0.05, stance_height_m=0.005)
+    loose = ControlReference(m, synthetic_walk.qpos, synthetic_walk.fps, None, BalanceConfig(**strict, bridge_flight=False))
+    bridged = ControlReference(m, synthetic_walk.qpos, synthetic_walk.fps, None, BalanceConfig(**strict, bridge_flight=True))
+    down = loose.corner_down.any(axis=(1, 2))
+    gaps = down & ~loose.stance.any(axis=1)
+    assert gaps.sum() > 0  # the strict rule does open gaps on this walk
+    assert not (down & ~bridged.stance.any(axis=1)).any()
+    # Bridged boxes are exactly the ones with a corner down; elsewhere the schedule is unchanged.
+    assert np.array_equal(bridged.stance[gaps], loose.corner_down[gaps].any(axis=2))
+    assert np.array_equal(bridged.stance[~gaps], loose.stance[~gaps])

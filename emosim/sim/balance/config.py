@@ -51,7 +51,6 @@ class BalanceConfig:
         w_landing: corners of a landed foot that the reference has down but that do not touch
             yet, pulled onto the floor (swing gains).
         contact_kd, w_contact: stance contact points held still (their velocity damped).
-        hard_contacts: hold them as equality constraints of the QP instead of a weighted task.
         w_force, w_torque, w_qdd: regularisation of pyramid coefficients (N), torques (N m),
             accelerations.
         mu: friction coefficient of the pyramids (the floor's is 1.0; less leaves a margin).
@@ -62,7 +61,10 @@ class BalanceConfig:
             misses the first frames of a heel strike).
         release_height_m: ... and a corner carries force only while the reference holds it lower
             than this (the heel corners of a foot rolling onto its toes are released, or holding
-            them down fights the roll); release_lead_s: so much ahead of the reference (the
+            them down fights the roll); bridge_flight: a frame where no box would be in stance
+            while a corner of the reference is still on the floor keeps those boxes in stance
+            (off: on the 28 Bandai walks it completes as many, 17, but not the same ones);
+            release_lead_s: so much ahead of the reference (the
             corner unloads before it has to lift).
         clearance_m: extra swing-foot height at mid-swing (half a sine over the swing), so a
             toe that the reference lifts 1 cm does not scuff.
@@ -98,7 +100,7 @@ class BalanceConfig:
     w_landing: float = 100.0
     contact_kd: float = 30.0
     w_contact: float = 1.0e4
-    hard_contacts: bool = False
+    bridge_flight: bool = False
     w_force: float = 1.0e-5
     w_torque: float = 1.0e-5
     w_qdd: float = 1.0e-6

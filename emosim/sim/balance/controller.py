@@ -202,14 +202,6 @@ class BalanceController:
         lower = np.concatenate([np.full(nv, -_INF), np.zeros(nr), -h[:6], self.force_lo - t0])
         sense = np.zeros(nx + 6 + m.nu, dtype=np.int32)
         sense[nx:nx + 6] = 5  # equality
-        if c.hard_contacts and nc:
-            # Contact points still as equalities (soft in DAQP's sense 8 would also do): no task can buy
-            # its residual by sliding or pressing a planted corner.
-            target = -c.contact_kd * (ctx.jc @ data.qvel) - ctx.jc_dot_qd
-            A = np.vstack([A, np.hstack([ctx.jc, np.zeros((3 * nc, nr))])])
-            upper = np.concatenate([upper, target])
-            lower = np.concatenate([lower, target])
-            sense = np.concatenate([sense, np.full(3 * nc, 5, dtype=np.int32)])
         x, ok = self._solve(H, f, A, upper, lower, sense, nc)
         if not ok:
             self.qp_failures += 1

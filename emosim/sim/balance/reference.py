@@ -185,6 +185,11 @@ class ControlReference:
         ahead = np.concatenate([self.corner_height[lead:], np.repeat(self.corner_height[-1:], lead, axis=0)])
         self.corner_down = (self.corner_height < config.release_height_m) & (ahead < config.release_height_m)
         self.stance = (flags | ((self.box_low < config.stance_height_m) & slow)) & self.corner_down.any(axis=2)
+        if config.bridge_flight:
+            # A frame with no box in stance while the reference still has a corner on the floor is a
+            # push-off the speed rule let go too early (a walk has no flight): those boxes bear weight.
+            gap = ~self.stance.any(axis=1) & self.corner_down.any(axis=(1, 2))
+            self.stance[gap] = self.corner_down[gap].any(axis=2)
         self.swing_phase = np.stack([_runs_phase(self.stance[:, 2 * s] | self.stance[:, 2 * s + 1]) for s in range(2)], axis=1)
         self.com_reference = self.com.copy()
         if config.com_plan:
