@@ -1,4 +1,4 @@
-"""Checkpoints: weights + PB table + encoder statistics + resolved config (+ optimiser state).
+"""Checkpoints: weights + PB table + encoder statistics + likelihood model + resolved config (+ optimiser state).
 
 Only tensors and plain Python types are stored, so `torch.load(...,
 weights_only=True)` reads them (no pickled objects, no code execution). The
@@ -18,6 +18,7 @@ from emosim.errors import ModelError
 from emosim.io import atomic_path, atomic_write_json
 from emosim.model.config import Preset
 from emosim.model.encoding import Encoder
+from emosim.model.likelihood import LikelihoodModel
 from emosim.model.rnnpb import RNNPB
 from emosim.model.train import TrainState
 from emosim.model.trained import TrainedRNNPB, torch_dtype
@@ -45,6 +46,7 @@ def save_checkpoint(path: str | os.PathLike, model: TrainedRNNPB, state: TrainSt
                              if model.initial_features is not None else None),
         "bone_lengths_m": (torch.from_numpy(np.array(model.bone_lengths_m, dtype=np.float64))
                            if model.bone_lengths_m is not None else None),
+        "likelihood": model.likelihood.state_dict() if model.likelihood is not None else None,
         "config": model.preset.to_dict(),
         "train_state": state.state_dict() if state is not None else None,
     }
@@ -77,6 +79,8 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[TrainedRNNPB, TrainState |
                          initial_features=(d["initial_features"].numpy()
                                            if d.get("initial_features") is not None else None),
                          bone_lengths_m=(d["bone_lengths_m"].numpy()
-                                         if d.get("bone_lengths_m") is not None else None))
+                                         if d.get("bone_lengths_m") is not None else None),
+                         likelihood=(LikelihoodModel.from_state_dict(d["likelihood"])
+                                     if d.get("likelihood") is not None else None))
     state = TrainState.from_state_dict(d["train_state"]) if d.get("train_state") is not None else None
     return model, state

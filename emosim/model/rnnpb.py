@@ -40,7 +40,7 @@ import torch
 
 from emosim.errors import ModelError, ShapeError
 
-__all__ = ["RNNPB", "SinglePBGradient", "Trace", "PARAM_NAMES", "pb_from_rho", "rho_from_pb"]
+__all__ = ["RNNPB", "SinglePBGradient", "WindowPredictor", "Trace", "PARAM_NAMES", "pb_from_rho", "rho_from_pb"]
 
 PARAM_NAMES: tuple[str, ...] = ("W_in", "W_pb", "W_hh", "b", "W_out", "c")
 
@@ -429,6 +429,24 @@ class RNNPB:
         x = x.detach().contiguous()
         return self._forward(x, rho, alpha, self._new_buffers(x.shape[0], x.shape[1]), True, True)[0]
 
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor, rho: torch.Tensor, alpha: float = 0.0) -> np.ndarray:
+        """Predictions y_t of x_{t+1}, (T-1, B, D), as a new array: the forward pass without what BPTT keeps.
+
+        Runs in the reused scratch buffers of `loss_and_grads` (the likelihood
+        of Eq. 1 calls it every streamed frame), so the same thread rule holds.
+
+        Args:
+            x: (T, B, D) normalised features, time-major.
+            rho: (B, P) internal PB values.
+            alpha: closed-loop mix in [0, 1].
+        """
+        self._check(x, rho)
+        x = x.detach().contiguous()
+        bufs = self._buffers(x.shape[0], x.shape[1])
+        self._forward(x, rho, alpha, bufs, True, False)
+        return bufs["Y"].copy()
+
     def _scale(self, x: torch.Tensor, mask: torch.Tensor | None, loss: str) -> tuple[np.ndarray, float]:
         """(mask as a (T-1, B) array of x's dtype, cost factor k)."""
         T1, B = x.shape[0] - 1, x.shape[1]
@@ -604,3 +622,46 @@ class SinglePBGradient:
         dsum = np.empty((1, self.H))
         _recur_backward(E, self.M, Hs, dsum)
         return cost, (dsum[0] @ self.W_pb) * pb * (1.0 - pb)
+
+
+class WindowPredictor:
+    """Predictions of the newest frames of a short window under K fixed PBs at once: the streaming likelihood.
+
+    Same maths as `RNNPB.predict` on the window repeated K times (zero hidden
+    state at the window start, closed-loop mix alpha), with every product
+    that does not depend on the window computed once: the input projection
+    W_in x_t is the same for all K PBs (one small matmul per frame), the
+    recurrence runs in the compiled loop of `RNNPB.loss_and_grads`, and the
+    output layer only for the frames asked for.
+
+    Args:
+        net: the (frozen) network; its dtype is kept.
+        pb: (K, P) PB activations.
+        alpha: closed-loop mix.
+    """
+
+    def __init__(self, net: RNNPB, pb: np.ndarray, alpha: float = 0.0):
+        p = {k: v.numpy() for k, v in net.params.items()}
+        dt = p["W_in"].dtype
+        pb = np.atleast_2d(np.asarray(pb, dtype=dt))
+        if pb.shape[1] != net.pb_size:
+            raise ShapeError("PBs", f"({net.pb_size},) per PB", pb.shape)
+        a = float(alpha)
+        self.dtype, self.scale, self.K, self.H = dt, 1.0 - a, pb.shape[0], net.hidden
+        self.W_in_T = np.ascontiguousarray(p["W_in"].T)
+        self.M_T = np.ascontiguousarray((p["W_hh"] + dt.type(a) * (p["W_in"] @ p["W_out"])).T)
+        self.bias0 = np.ascontiguousarray(pb @ p["W_pb"].T + p["b"])  # (K, H): step 0 sees u_0 = x_0
+        self.bias = np.ascontiguousarray(self.bias0 + dt.type(a) * (p["W_in"] @ p["c"]))
+        self.W_out_T = np.ascontiguousarray(p["W_out"].T)
+        self.c = p["c"]
+
+    def __call__(self, x: np.ndarray, last: int = 1) -> np.ndarray:
+        """(last, K, D) predictions y_t of x_{t+1} for the last `last` steps of window x (L >= 2, D)."""
+        x = np.asarray(x, dtype=self.dtype)
+        n = x.shape[0] - 1
+        if not 1 <= last <= n:
+            raise ShapeError("predicted frames", f"1..{n}", (last,))
+        pre = np.ascontiguousarray(np.broadcast_to((x[:-1] @ self.W_in_T)[:, None], (n, self.K, self.H)))
+        Hs = np.empty((n + 1, self.K, self.H), self.dtype)
+        _recur_forward(pre, self.scale, self.bias0, self.bias, self.M_T, Hs)
+        return (Hs[n + 1 - last:] @ self.W_out_T + self.c).astype(np.float64)

@@ -416,4 +416,12 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         state.rng = {name: gen.get_state() for name, gen in gens.items()}
         if callback is not None:
             callback(epoch, cost)
+    from emosim.model.posterior import fit_noise  # posterior builds on this module
+
+    # Eq. 1's noise model, on the clean training sequences (a resumed run refits it; its temperature is kept)
+    noise = fit_noise(model, clips)
+    if model.likelihood is not None:
+        noise = noise.replace(temperature=model.likelihood.temperature, pb_mode=model.likelihood.pb_mode,
+                              n_validation=model.likelihood.n_validation)
+    model.likelihood = noise
     return TrainResult(model=model, state=state, seconds=time.perf_counter() - t0, final_loss=cost)

@@ -13,6 +13,7 @@ import torch
 from emosim.constants import LABELS
 from emosim.model.config import Preset
 from emosim.model.encoding import Encoder
+from emosim.model.likelihood import LikelihoodModel
 from emosim.model.rnnpb import RNNPB, pb_from_rho, rho_from_pb
 from emosim.errors import ModelError
 
@@ -41,6 +42,9 @@ class TrainedRNNPB:
             sequence: generation starts from these.
         bone_lengths_m: (B,) mean bone lengths of the training clips (the
             view's `BONES` order), used to make generated skeletons rigid.
+        likelihood: the noise model of Eq. 1's P(A|S) (`emosim.model.posterior`),
+            fitted on the training residuals by `train`; None in checkpoints
+            written before it existed.
     """
 
     net: RNNPB
@@ -53,6 +57,7 @@ class TrainedRNNPB:
     behaviour: str | None = None
     initial_features: np.ndarray | None = None
     bone_lengths_m: np.ndarray | None = None
+    likelihood: LikelihoodModel | None = None
 
     @property
     def pb(self) -> np.ndarray:
