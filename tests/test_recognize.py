@@ -94,7 +94,7 @@ def test_auto_root_encoding_and_streamed_features_match_the_encoder(behaviour, v
     clip = toy_clip("fear", behaviour, take=3, seconds=1.0, fps=30.0, view=view)
     sr = StreamingRecognizer(m, dataclasses.replace(m.preset.recognition, stream_window=100))
     sr.run(clip)
-    streamed = np.stack(sr._features)  # every frame but the last (its feature needs the next frame)
+    streamed = np.stack(sr._window.features)  # every frame but the last (its feature needs the next frame)
     assert np.allclose(streamed, m.encoder.encode(clip)[:-1], atol=1e-9)
 
 

@@ -32,7 +32,8 @@ from emosim.model.rnnpb import SinglePBGradient, pb_from_rho, rho_from_pb
 from emosim.model.train import prepare_batch
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["Recognition", "recognize", "StreamStep", "StreamingRecognizer", "distance_table"]
+__all__ = ["Recognition", "recognize", "StreamStep", "StreamingRecognizer", "FeatureWindow", "stream_frames",
+           "distance_table"]
 
 
 @dataclasses.dataclass
@@ -194,6 +195,47 @@ def distance_table(model: TrainedRNNPB, rec: Recognition, truth: Sequence[str]) 
     return names, table
 
 
+def stream_frames(model: TrainedRNNPB, clip: Clip) -> np.ndarray:
+    """(T, J, 3) frames of a clip in the model's view and rate, as a stream feeds them."""
+    c = clip.upper() if model.encoder.view == "upper" and clip.view == "full" else clip
+    c = c.resample(model.encoder.fps) if abs(c.fps - model.encoder.fps) > 1e-6 else c
+    return c.positions
+
+
+class FeatureWindow:
+    """The sliding window of normalised features a stream feeds to the network.
+
+    A frame's feature needs the next frame (its velocity), so the window
+    lags one frame behind the stream; "offset" root features are measured
+    from the stream's first frame.
+
+    Args:
+        model: the trained network (its encoder).
+        size: frames kept.
+    """
+
+    def __init__(self, model: TrainedRNNPB, size: int):
+        self.encoder = model.encoder
+        self.joints = 26 if self.encoder.view == "full" else 9
+        self._positions: collections.deque = collections.deque(maxlen=2)
+        self._first: np.ndarray | None = None
+        self.features: collections.deque = collections.deque(maxlen=int(size))
+        self.frame = -1
+
+    def push(self, positions: np.ndarray) -> np.ndarray | None:
+        """Add one frame (J, 3) metres; the window (L, D) once it holds 3 features or more, else None."""
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.shape != (self.joints, 3):
+            raise ShapeError("streamed frame", f"({self.joints}, 3)", pos.shape)
+        self.frame += 1
+        self._positions.append(pos)
+        if self._first is None:
+            self._first = pos
+        if len(self._positions) == 2:
+            self.features.append(self.encoder.encode_streamed(self._first, *self._positions))
+        return np.stack(self.features) if len(self.features) >= 3 else None
+
+
 @dataclasses.dataclass(frozen=True)
 class StreamStep:
     """One streaming update: frame index, PB (P,), nearest emotion, confidence, distances (E,)."""
@@ -225,11 +267,8 @@ class StreamingRecognizer:
         self.loss = model.preset.train.loss
         if rho0 is None:
             rho0 = rho_from_pb(model.pb.mean(0))
-        self._positions: collections.deque = collections.deque(maxlen=2)
-        self._first: np.ndarray | None = None  # stream start: the origin of "offset" root features
+        self._window = FeatureWindow(model, cfg.stream_window)
         self._centroids = model.centroids()  # fixed while streaming
-        self._features: collections.deque = collections.deque(maxlen=cfg.stream_window)
-        self._frame = -1
         self._grad = SinglePBGradient(model.net, cfg.alpha, self.loss)
         self._rho = np.asarray(rho0, dtype=np.float64).reshape(-1).copy()
         self.trajectory: list[np.ndarray] = []
@@ -241,19 +280,8 @@ class StreamingRecognizer:
 
     def push(self, positions: np.ndarray) -> StreamStep:
         """Add one frame (J, 3) metres at the model's rate; update the PB; return the current estimate."""
-        pos = np.asarray(positions, dtype=np.float64)
-        enc = self.model.encoder
-        J = 26 if enc.view == "full" else 9
-        if pos.shape != (J, 3):
-            raise ShapeError("streamed frame", f"({J}, 3)", pos.shape)
-        self._frame += 1
-        self._positions.append(pos)
-        if self._first is None:
-            self._first = pos
-        if len(self._positions) == 2:  # the previous frame's feature needs this frame
-            self._features.append(enc.encode_streamed(self._first, *self._positions))
-        if len(self._features) >= 3:
-            x = np.stack(self._features)
+        x = self._window.push(positions)
+        if x is not None:
             h = self.config.horizon if 0 < self.config.horizon < len(x) - 1 else len(x) - 1
             for _ in range(self.config.stream_iterations):
                 drho = sum(self._grad(x[s:s + h + 1], self._rho)[1] for s in range(0, len(x) - h, h))
@@ -261,10 +289,8 @@ class StreamingRecognizer:
         pb = 1.0 / (1.0 + np.exp(-self._rho))
         self.trajectory.append(pb)
         labels, dist, conf = self.model.classify(pb[None], self._centroids)
-        return StreamStep(frame=self._frame, pb=pb, emotion=labels[0], confidence=float(conf[0]), distances=dist[0])
+        return StreamStep(frame=self._window.frame, pb=pb, emotion=labels[0], confidence=float(conf[0]), distances=dist[0])
 
     def run(self, clip: Clip) -> list[StreamStep]:
         """Push every frame of a clip (resampled to the model's rate)."""
-        c = clip.upper() if self.model.encoder.view == "upper" and clip.view == "full" else clip
-        c = c.resample(self.model.encoder.fps) if abs(c.fps - self.model.encoder.fps) > 1e-6 else c
-        return [self.push(p) for p in c.positions]
+        return [self.push(p) for p in stream_frames(self.model, clip)]

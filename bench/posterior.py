@@ -1,0 +1,74 @@
+"""Eq. 1 streaming speed: the Bayes filter's posterior per frame as a multiple of real time.
+
+A Case 2 size network (9-joint Kinect view at 30 Hz, H = 100, PB = 2, five
+emotions) with a fitted likelihood model; 600 frames of a stitched stream
+are pushed one at a time. Reported for each filter window: wall time per
+frame and the real-time factor (stream seconds / wall seconds; the goal is
+>= 30x). Beside it, in the same run and round-robin: the paper's PB-lag
+`StreamingRecognizer` (one PB gradient step per frame over its 60-frame
+window), the baseline the filter replaces. The factors are ratios of time
+measured on the same load, so they mean something on a busy machine; the
+milliseconds alone do not.
+
+    python bench/posterior.py [--threads N] [--repeats R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def _model():
+    """An untrained Case 2 size network with its noise model fitted (speed does not depend on training)."""
+    from emosim.constants import EMOTIONS
+    from emosim.data.synth import synth_kinect_clip
+    from emosim.model.config import fast
+    from emosim.model.train import train
+
+    clips = [synth_kinect_clip(e, "stand", take=0) for e in EMOTIONS]
+    return train(clips, fast().with_(epochs=0), view="upper").model, clips
+
+
+def _per_frame(make, frames: np.ndarray, warm: int) -> float:
+    """Seconds per pushed frame after `warm` frames filled the window."""
+    streamer = make()
+    for f in frames[:warm]:
+        streamer.push(f)
+    t0 = time.perf_counter()
+    for f in frames[warm:]:
+        streamer.push(f)
+    return (time.perf_counter() - t0) / max(1, len(frames) - warm)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    ap.add_argument("--repeats", type=int, default=3, help="round-robin repeats, best kept")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    from emosim.model.bayes_filter import BayesFilter, FilterConfig
+    from emosim.model.recognize import StreamingRecognizer
+
+    model, clips = _model()
+    frames = np.concatenate([c.positions for c in clips])[:600]
+    fps = model.encoder.fps
+    makers = {f"bayes filter, window {w}": (lambda w=w: BayesFilter(model, FilterConfig(window=w))) for w in (20, 30, 60)}
+    makers["PB lag (StreamingRecognizer), window 60"] = lambda: StreamingRecognizer(model)
+    best = {k: float("inf") for k in makers}
+    for _ in range(args.repeats):
+        for name, make in makers.items():
+            best[name] = min(best[name], _per_frame(make, frames, 60))
+    base = best["PB lag (StreamingRecognizer), window 60"]
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}; {len(frames)} frames at {fps:g} Hz, "
+          f"{len(model.emotion_names)} emotions")
+    for name, sec in best.items():
+        print(f"  {name:40s} {1000 * sec:7.3f} ms/frame  {1.0 / sec / fps:6.1f}x real time  "
+              f"x{base / sec:5.2f} the PB lag's speed")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,258 @@
+"""Streaming Eq. 1: a Bayes filter over emotions, one posterior per frame.
+
+The emotion is a hidden Markov chain: from one frame to the next it stays
+with probability 1 - q and switches to each other emotion with q / (E - 1),
+q = 1 - exp(-rate / fps) for a switching rate in switches per second. The
+forward recursion
+
+    alpha_t(s) ∝ P(x_t | s) sum_s' A(s', s) alpha_{t-1}(s')
+
+needs a per-frame likelihood. Each frame the network runs over the sliding
+window of the last `window` frames (from a zero hidden state, with the
+recognition mix alpha) once per emotion centroid, in one batch
+(`WindowPredictor`); the frame's
+log-likelihood of emotion s is the mean Gaussian log-density
+(`LikelihoodModel`) of the last `emission_frames` predictions of that
+window, divided by the temperature. Taking the mean keeps each frame's
+residual counted about once over the stream although it sits in
+`emission_frames` consecutive windows, so a stream of n frames gathers
+about the evidence a batch window of n frames does.
+
+Unlike the PB-lag reading of `StreamingRecognizer` (one gradient step of
+the PB per frame; the distance to the centroids as confidence), the
+filter's output is a probability, and how fast it follows a change is set
+by the switching rate, not by a learning rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from emosim.constants import ROOT_JOINT, view_index
+from emosim.data.clip import Clip
+from emosim.data.skeleton import heading_angles, rotation_z
+from emosim.errors import ConfigError, DataError
+from emosim.model.posterior import likelihood_of, log_prior
+from emosim.model.recognize import FeatureWindow, stream_frames
+from emosim.model.rnnpb import WindowPredictor
+from emosim.model.trained import TrainedRNNPB
+
+__all__ = ["FilterConfig", "FilterStep", "BayesFilter", "transition_matrix", "forward_step", "hmm_forward",
+           "stream_log_likelihoods", "fit_filter_temperature", "calibrate_stream", "stitch"]
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterConfig:
+    """Settings of the streaming Bayes filter.
+
+    Attributes:
+        switch_rate_hz: expected emotion switches per second (the chain's rate).
+        window: frames of the sliding window (None: the recognition `stream_window`).
+        emission_frames: predictions at the end of the window whose mean
+            log-density is the frame's log-likelihood (the rest warms the
+            hidden state up).
+        temperature: T dividing the log-likelihood (None: the likelihood
+            model's `stream_temperature`, else its `temperature`).
+    """
+
+    switch_rate_hz: float = 1.0
+    window: int | None = 30
+    emission_frames: int = 1
+    temperature: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.switch_rate_hz) and self.switch_rate_hz >= 0):
+            raise ConfigError(f"switch_rate_hz={self.switch_rate_hz}: expected a rate >= 0 (switches per second)")
+        if self.window is not None and self.window < 3:
+            raise ConfigError(f"window={self.window}: expected at least 3 frames")
+        if self.emission_frames < 1 or (self.window is not None and self.emission_frames > self.window - 1):
+            raise ConfigError(f"emission_frames={self.emission_frames}: expected 1 to window - 1 predicted frames")
+        if self.temperature is not None and not (np.isfinite(self.temperature) and self.temperature > 0):
+            raise ConfigError(f"temperature={self.temperature}: expected a positive value")
+
+
+def transition_matrix(n: int, switch_rate_hz: float, fps: float) -> np.ndarray:
+    """(n, n) per-frame transition probabilities: stay 1 - q, each other emotion q / (n - 1)."""
+    if n < 2:
+        return np.ones((n, n))
+    q = 1.0 - np.exp(-switch_rate_hz / fps)
+    A = np.full((n, n), q / (n - 1))
+    np.fill_diagonal(A, 1.0 - q)
+    return A
+
+
+def forward_step(log_post: np.ndarray, log_lik: np.ndarray, log_A: np.ndarray | None) -> np.ndarray:
+    """One step of the forward recursion: log P(S_t | x_<=t) (E,).
+
+    Args:
+        log_post: (E,) log P(S_{t-1} | x_<t), or the log-prior at the first frame.
+        log_lik: (E,) log P(x_t | S_t).
+        log_A: (E, E) log transition matrix; None at the first frame (the prior is P(S_0)).
+    """
+    if log_A is None:
+        z = log_post + log_lik
+    else:
+        pred = log_post[:, None] + log_A
+        top = pred.max(0)
+        z = top + np.log(np.exp(pred - top).sum(0)) + log_lik  # log P(S_t | x_<t) + log P(x_t | S_t)
+    return z - (z.max() + np.log(np.exp(z - z.max()).sum()))
+
+
+def hmm_forward(log_lik: np.ndarray, log_A: np.ndarray, log_prior_: np.ndarray) -> np.ndarray:
+    """(N, E) log-posteriors of the forward recursion over N frames' (N, E) log-likelihoods, from P(S_0)."""
+    out = np.empty_like(np.asarray(log_lik, dtype=np.float64))
+    lp = np.asarray(log_prior_, dtype=np.float64)
+    for t, ll in enumerate(log_lik):
+        lp = out[t] = forward_step(lp, ll, log_A if t else None)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterStep:
+    """One frame of the filter: index, posterior (E,), MAP emotion, frame log-likelihood (E,) (tempered, nats)."""
+
+    frame: int
+    posterior: np.ndarray
+    emotion: str
+    log_likelihood: np.ndarray
+
+
+class BayesFilter:
+    """The HMM forward recursion over emotions on a stream of frames.
+
+    Args:
+        model: a trained network with a likelihood model.
+        config: filter settings.
+        prior: the initial P(S) (None: uniform; a mapping, "joy:0.4,..." or an (E,) array).
+    """
+
+    def __init__(self, model: TrainedRNNPB, config: FilterConfig = FilterConfig(),
+                 prior: Mapping[str, float] | np.ndarray | str | None = None):
+        self.model, self.config = model, config
+        self.likelihood = likelihood_of(model)
+        rc = model.preset.recognition
+        self.alpha = rc.alpha
+        size = config.window or rc.stream_window
+        if config.emission_frames > size - 1:
+            raise ConfigError(f"emission_frames={config.emission_frames}: expected at most window - 1 = {size - 1}")
+        self.temperature = config.temperature or self.likelihood.stream_temperature or self.likelihood.temperature
+        names, cents = model.centroids()
+        self.emotions = tuple(names)
+        self._predict = WindowPredictor(model.net, cents, self.alpha)
+        with np.errstate(divide="ignore"):
+            self.log_A = np.log(transition_matrix(len(names), config.switch_rate_hz, model.encoder.fps))
+        self._log_post = log_prior(prior, names, 1)[0]
+        self._window = FeatureWindow(model, size)
+
+    @property
+    def posterior(self) -> np.ndarray:
+        """(E,) current posterior."""
+        return np.exp(self._log_post)
+
+    def raw_log_likelihood(self, positions: np.ndarray) -> np.ndarray:
+        """Add one frame (J, 3) to the window; its (E,) untempered log-likelihood (zeros before the window has 3 features)."""
+        x = self._window.push(positions)
+        if x is None:
+            return np.zeros(len(self.emotions))
+        k = min(self.config.emission_frames, len(x) - 1)
+        y = self._predict(x, k)  # (k, E, D): predictions of the window's last k frames
+        return self.likelihood.log_density(y - x[-k:, None]).mean(0)
+
+    def push(self, positions: np.ndarray) -> FilterStep:
+        """Add one frame (J, 3) metres at the model's rate; return the posterior after it."""
+        ll = self.raw_log_likelihood(positions) / self.temperature
+        self._log_post = forward_step(self._log_post, ll, self.log_A if self._window.frame > 0 else None)
+        post = np.exp(self._log_post)
+        return FilterStep(frame=self._window.frame, posterior=post, emotion=self.emotions[int(np.argmax(post))],
+                          log_likelihood=ll)
+
+    def run(self, clip: Clip) -> list[FilterStep]:
+        """Push every frame of a clip (resampled to the model's view and rate)."""
+        return [self.push(p) for p in stream_frames(self.model, clip)]
+
+
+def stitch(first: Clip, second: Clip) -> tuple[Clip, int]:
+    """One stream: `second` continued where `first` ends, and the index of second's first frame.
+
+    `second` (resampled to first's rate) is turned about the vertical and
+    moved so its first frame's root position and heading equal first's last
+    frame's; its height is kept. The stream's emotion label is first's.
+    """
+    if first.view != second.view:
+        raise DataError(f"stitch: a {first.view!r} clip and a {second.view!r} clip")
+    b = second.resample(first.fps) if abs(second.fps - first.fps) > 1e-9 else second
+    r = view_index(first.view, ROOT_JOINT[first.view])
+    yaw = float(heading_angles(first.positions[-1:])[0] - heading_angles(b.positions[:1])[0])
+    R = rotation_z(yaw)
+    moved = (b.positions - b.positions[0, r]) @ R.T
+    moved[..., 2] += b.positions[0, r, 2]
+    moved[..., :2] += first.positions[-1, r, :2]
+    pos = np.concatenate([first.positions, moved])
+    return first.replace(positions=pos, source=f"stitch({first.name}, {second.name})"), first.n_frames
+
+
+def stream_log_likelihoods(model: TrainedRNNPB, clip: Clip, config: FilterConfig = FilterConfig()) -> np.ndarray:
+    """(N, E) untempered per-frame log-likelihoods of a whole stream (what `BayesFilter` divides by T)."""
+    f = BayesFilter(model, config)
+    return np.stack([f.raw_log_likelihood(p) for p in stream_frames(model, clip)])
+
+
+def fit_filter_temperature(model: TrainedRNNPB, streams: Sequence[tuple[Clip, Sequence[str]]],
+                           config: FilterConfig = FilterConfig(), bounds: tuple[float, float] = (1.0, 1e6)) -> float:
+    """The filter temperature minimising the mean per-frame NLL of the true emotions on validation streams.
+
+    Args:
+        model: the network.
+        streams: (stream clip, per-frame true emotion) pairs, e.g. stitched validation takes.
+        config: the other filter settings (its temperature is ignored).
+        bounds: the search range.
+    """
+    from emosim.model.posterior import minimise_log_scale
+
+    names = model.emotion_names
+    f = BayesFilter(model, config)
+    data = []
+    for clip, truth in streams:
+        ll = stream_log_likelihoods(model, clip, config)
+        if len(truth) != len(ll):
+            raise DataError(f"fit_filter_temperature: {len(truth)} labels for a stream of {len(ll)} frames")
+        data.append((ll, np.array([names.index(t) for t in truth])))
+    flat = np.log(np.full(len(names), 1.0 / len(names)))
+
+    def nll(log_t: float) -> float:
+        t = math.exp(log_t)
+        costs = [-hmm_forward(ll / t, f.log_A, flat)[np.arange(len(y)), y] for ll, y in data]
+        return float(np.mean(np.concatenate(costs)))
+
+    return minimise_log_scale(nll, bounds)
+
+
+def calibrate_stream(model: TrainedRNNPB, clips: Sequence[Clip], config: FilterConfig = FilterConfig()) -> TrainedRNNPB:
+    """A copy of the model whose stream temperature is fitted on stitched validation streams.
+
+    One clip per emotion (the first of each in `clips`) and every ordered
+    pair of them stitched (`stitch`): each stream holds one change of
+    emotion, and the temperature minimises the filter's per-frame NLL of the
+    true emotion over all of them. Fewer than two emotions: unchanged.
+    """
+    lik = likelihood_of(model)
+    firsts: dict[str, Clip] = {}
+    for c in clips:
+        if c.emotion in model.emotion_names:
+            firsts.setdefault(c.emotion, c)
+    if len(firsts) < 2:
+        return model
+    fps = model.encoder.fps
+    streams = []
+    for a, b in itertools.permutations(firsts, 2):
+        stream, seam = stitch(firsts[a], firsts[b])
+        n = len(stream_frames(model, stream))
+        cut = int(round(seam * fps / stream.fps))
+        streams.append((stream, [a] * cut + [b] * (n - cut)))
+    t = fit_filter_temperature(model, streams, config)
+    return dataclasses.replace(model, likelihood=lik.replace(stream_temperature=t))
