@@ -1,4 +1,4 @@
-"""Static figures (matplotlib, Agg, written atomically): skeleton strips and bar charts."""
+"""Static figures (matplotlib, Agg, written atomically): skeleton strips, bar charts and the posterior's figures."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from emosim.constants import BONES, UPPER_BODY_BONES
 from emosim.data.clip import Clip
 from emosim.io import atomic_path
 
-__all__ = ["plot_skeleton_strip", "plot_feature_bars"]
+__all__ = ["plot_skeleton_strip", "plot_feature_bars", "plot_reliability", "plot_posterior_stream", "plot_pb_posterior"]
 
 
 def _pyplot():
@@ -21,6 +21,14 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save_png(plt, fig, path: str | os.PathLike, dpi: int = 100) -> None:
+    """Lay the figure out, write it atomically as PNG, close it."""
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)
 
 
 def plot_skeleton_strip(clips: Sequence[Clip], path: str | os.PathLike, frames_per_clip: int = 6,
@@ -74,3 +82,113 @@ def plot_feature_bars(table: dict[str, dict[str, float]], path: str | os.PathLik
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)
+
+
+def plot_reliability(bins: Sequence[dict], path: str | os.PathLike, title: str = "",
+                     baseline: Sequence[dict] | None = None) -> None:
+    """Reliability diagram: accuracy against mean MAP confidence per bin (`emosim.model.calibration.reliability`).
+
+    Args:
+        bins: the bins ({"lower", "upper", "count", "confidence", "accuracy"}).
+        path: output PNG.
+        title: figure title.
+        baseline: another set of bins drawn beside (e.g. the PB-distance softmax).
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.2, 4.2))
+    ax.plot([0, 1], [0, 1], ":", color="0.5", lw=1, label="calibrated")
+    for rows, name, colour, shift in ((bins, "posterior", "C0", 0.0), (baseline or [], "baseline", "C1", 0.5)):
+        full = [b for b in rows if b["count"]]
+        if not full:
+            continue
+        width = (full[0]["upper"] - full[0]["lower"]) * (0.5 if baseline else 0.9)
+        ax.bar([b["lower"] + width * (shift + 0.5) for b in full], [b["accuracy"] for b in full], width=width,
+               color=colour, alpha=0.6, edgecolor="k", label=f"{name} accuracy")
+        ax.plot([b["confidence"] for b in full], [b["accuracy"] for b in full], "o", color=colour, ms=4)
+        for b in full:
+            ax.text(b["lower"] + width * (shift + 0.5), b["accuracy"] + 0.01, str(b["count"]), ha="center", fontsize=6)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("MAP confidence")
+    ax.set_ylabel("accuracy")
+    ax.legend(fontsize=7, loc="upper left")
+    if title:
+        ax.set_title(title, fontsize=9)
+    _save_png(plt, fig, path)
+
+
+def plot_posterior_stream(times_s: np.ndarray, posterior: np.ndarray, emotions: Sequence[str],
+                          path: str | os.PathLike, switch_s: float | None = None,
+                          pb_confidence: np.ndarray | None = None, pb_labels: Sequence[str] | None = None,
+                          title: str = "") -> None:
+    """The posterior of every emotion over a stream, with the PB-lag reading beneath it.
+
+    Args:
+        times_s: (T,) frame times in seconds.
+        posterior: (T, E) the Bayes filter's posterior per frame.
+        emotions: the E emotions.
+        path: output PNG.
+        switch_s: time of the true change of emotion (a vertical line).
+        pb_confidence: (T,) the PB-lag confidence 1 - d1/d2 per frame.
+        pb_labels: (T,) the PB-nearest emotion per frame (colours the confidence curve).
+        title: figure title.
+    """
+    plt = _pyplot()
+    rows = 2 if pb_confidence is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(7.5, 2.4 * rows), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    colour = {e: f"C{i}" for i, e in enumerate(emotions)}
+    for i, e in enumerate(emotions):
+        ax.plot(times_s, posterior[:, i], color=colour[e], lw=1.4, label=e)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_ylabel("P(S | A)")
+    ax.legend(fontsize=7, ncol=len(emotions), loc="lower left")
+    if pb_confidence is not None:
+        bx = axes[1, 0]
+        labels = list(pb_labels) if pb_labels is not None else [emotions[0]] * len(times_s)
+        bx.scatter(times_s, pb_confidence, c=[colour.get(l, "k") for l in labels], s=4)
+        bx.set_ylim(-0.02, 1.02)
+        bx.set_ylabel("PB lag: 1 - d1/d2")
+    for a in axes[:, 0]:
+        if switch_s is not None:
+            a.axvline(switch_s, color="k", ls="--", lw=0.8)
+    axes[-1, 0].set_xlabel("time (s)")
+    if title:
+        ax.set_title(title, fontsize=9)
+    _save_png(plt, fig, path)
+
+
+def plot_pb_posterior(model, path: str | os.PathLike, pb: np.ndarray, posterior: np.ndarray,
+                      truth: Sequence[str] | None = None, title: str = "") -> None:
+    """PB space coloured by posterior: trained centroids as large circles, each recognised PB a dot.
+
+    A dot has its MAP emotion's colour, as opaque as that emotion's
+    probability, and a ring in its true emotion's colour.
+
+    Args:
+        model: the `TrainedRNNPB` (its centroids and emotion order).
+        path: output PNG.
+        pb: (M, P) recognised PBs (first two units drawn).
+        posterior: (M, E) posteriors, columns in `model.emotion_names` order.
+        truth: M true emotions (ring colours), or None.
+        title: figure title.
+    """
+    plt = _pyplot()
+    names, cents = model.centroids()
+    colour = {e: f"C{i}" for i, e in enumerate(names)}
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for n, c in zip(names, cents):
+        ax.scatter(c[0], c[1], s=220, c=colour[n], edgecolors="k", lw=1.5, zorder=3, label=n)
+    post = np.asarray(posterior)
+    for i, p in enumerate(np.asarray(pb)):
+        k = int(np.argmax(post[i]))
+        edge = colour.get(truth[i], "k") if truth is not None else "k"
+        ax.scatter(p[0], p[1], s=60, c=colour[names[k]], alpha=float(max(post[i, k], 0.15)),
+                   edgecolors=edge, lw=1.5, zorder=4)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("PB 1")
+    ax.set_ylabel("PB 2")
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title(title or "fill: MAP emotion (opacity = its probability), ring: truth", fontsize=8)
+    _save_png(plt, fig, path)
