@@ -5,7 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import pytest
+# One BLAS / torch thread per test process: the suite runs as `pytest -n 2` on 2 cores, and two threads
+# per worker oversubscribe them (recognize on six toy clips: 10 s with one thread, 38 s with two, on a busy
+# machine). Set before torch or numpy load their thread pools; an explicit setting in the environment wins.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

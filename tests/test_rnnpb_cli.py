@@ -71,3 +71,62 @@ def test_bad_input_is_one_line_error(tmp_path, data_dir, capsys):
     assert "no clips with behaviour 'stand'" in capsys.readouterr().err
     assert main(["recognize", "--model", str(tmp_path / "missing.pt"), "--data", str(data_dir)]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
+
+
+def test_posterior_on_the_command_line(tmp_path, data_dir, capsys, monkeypatch):
+    """train --validation, calibrate, recognize --json --prior (Eq. 1), generate --emotion / --context (Eq. 2)."""
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    val = tmp_path / "val"
+    for e in ("joy", "sadness", "fear"):
+        c = toy_clip(e, "walk", take=7, seconds=0.7, fps=30.0)
+        c.save(val / f"{c.name}.npz")
+    model = tmp_path / "walk.pt"
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(model), "--epochs", "3",
+                 "--validation", str(val)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["calibrated"] and out["validation_clips"] == 3 and out["temperature"] >= 1.0
+    assert out["stream_temperature"] >= 1.0
+
+    assert main(["recognize", "--model", str(model), "--data", str(data_dir), "--json", "--prior", "fear:0.9"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["prior"]["fear"] == pytest.approx(0.9) and rec["prior"]["joy"] == pytest.approx(0.05)
+    assert len(rec["per_clip"]) == 6 and {k for k in rec} >= {"accuracy", "accuracy_map", "ece", "brier", "nll"}
+    for row in rec["per_clip"]:
+        assert row["file"].endswith(".npz") and row["truth"] in ("joy", "sadness", "fear")
+        assert sum(row["posterior"].values()) == pytest.approx(1.0)
+        assert row["label_map"] == max(row["posterior"], key=row["posterior"].get)
+        # Bayes, from the printed numbers: posterior ∝ prior x exp(log-likelihood)
+        ll = np.array([row["log_likelihood"][e] for e in rec["emotions"]])
+        p = np.array([rec["prior"][e] for e in rec["emotions"]]) * np.exp(ll - ll.max())
+        assert np.allclose(p / p.sum(), [row["posterior"][e] for e in rec["emotions"]], atol=1e-9)
+    truth = [r["truth"] for r in rec["per_clip"]]
+    assert rec["accuracy_map"] == pytest.approx(np.mean([r["label_map"] == t for r, t in zip(rec["per_clip"], truth)]))
+
+    assert main(["recognize", "--model", str(model), "--data", str(data_dir), "--json", "--context", "threatened",
+                 "--stream", "--plots", str(tmp_path / "plots")]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert max(rec["prior"], key=rec["prior"].get) == "fear"
+    assert len(rec["stream"][0]["map_trajectory"]) > 1 and 0.0 <= rec["stream_accuracy_map"] <= 1.0
+    assert (tmp_path / "plots" / "reliability.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "pb_posterior.png").stat().st_size > 1000
+    assert main(["recognize", "--model", str(model), "--data", str(data_dir), "--prior", "joy:0.5", "--context", "won"]) == 2
+    assert "not both" in capsys.readouterr().err
+
+    assert main(["calibrate", "--model", str(model), "--data", str(val), "--pb-mode", "region"]) == 0
+    assert json.loads(capsys.readouterr().out)["pb_mode"] == "region"
+
+    gen = tmp_path / "gen"
+    assert main(["generate", "--model", str(model), "--emotion", "joy:0.7,sadness:0.3", "--seconds", "0.5",
+                 "--out", str(gen)]) == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["state"] == pytest.approx({"joy": 0.7, "sadness": 0.3, "fear": 0.0})
+    (name, pb), = g["pb"].items()
+    from emosim.model.checkpoint import load_checkpoint
+
+    names, cents = load_checkpoint(model)[0].centroids()
+    assert np.allclose(pb, 0.7 * cents[names.index("joy")] + 0.3 * cents[names.index("sadness")])
+    assert Clip.load(g["written"][0]).emotion == "joy"
+    assert main(["generate", "--model", str(model), "--context", "praised", "--seconds", "0.5", "--out", str(gen)]) == 0
+    assert "mix_praised" in json.loads(capsys.readouterr().out)["written"][0]
+    assert main(["generate", "--model", str(model), "--emotion", "happy:1", "--out", str(gen)]) == 2
+    assert "unknown emotion 'happy'" in capsys.readouterr().err

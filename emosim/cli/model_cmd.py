@@ -1,4 +1,4 @@
-"""`emosim train | recognize | generate`: the RNNPB's three modes from the command line."""
+"""`emosim train | calibrate | recognize | generate`: the RNNPB's three modes and its posterior (Eq. 1, 2)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def _ints(text: str) -> tuple[int, ...]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the train, recognize and generate commands."""
+    """Add the train, calibrate, recognize and generate commands."""
     p = sub.add_parser("train", help="learning mode: train one RNNPB on the clips of one behaviour")
     p.add_argument("--data", required=True, help="'synth' or a folder of clips (.npz, .bvh, .mvnx, .csv)")
     p.add_argument("--behaviour", required=True, choices=("stand", "walk"))
@@ -38,26 +38,85 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
     p.add_argument("--resume", action="store_true", help="continue training the checkpoint at --out")
+    p.add_argument("--validation", default=None, metavar="DATA",
+                   help="'synth' or a folder of labelled clips to fit the posterior's temperatures on "
+                        "(never the clips you test on); default: temperature 1, not calibrated")
+    p.add_argument("--validation-takes", type=_ints, default=(4, 5),
+                   help="synth takes of --validation synth (default 4,5; recognize tests 2,3 by default)")
     p.set_defaults(func=_train)
+
+    p = sub.add_parser("calibrate", help="fit the emotion posterior's temperature of a checkpoint on validation clips")
+    p.add_argument("--model", required=True, type=Path, help="checkpoint, rewritten in place")
+    p.add_argument("--data", required=True, help="'synth' or a folder of labelled validation clips")
+    p.add_argument("--takes", type=_ints, default=(4, 5), help="synth takes (default 4,5)")
+    p.add_argument("--pb-mode", default=None, choices=("centroid", "region"),
+                   help="where each emotion's likelihood is taken in PB space (default: the checkpoint's)")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("recognize", help="recognition mode: fit PBs of new clips, report emotions")
     p.add_argument("--model", required=True, type=Path)
     p.add_argument("--data", required=True, help="'synth' or a folder of clips")
     p.add_argument("--takes", type=_ints, default=(2, 3), help="synth takes to recognise (default 2,3)")
-    p.add_argument("--stream", action="store_true", help="also run frame-by-frame streaming recognition")
+    p.add_argument("--stream", action="store_true",
+                   help="also run frame-by-frame streaming recognition (PB lag and the Bayes filter)")
+    p.add_argument("--switch-rate", type=float, default=0.5, metavar="HZ",
+                   help="the Bayes filter's expected emotion switches per second (default 0.5)")
+    _add_prior_arguments(p, "prior P(S) of the posterior")
+    p.add_argument("--pb-mode", default=None, choices=("centroid", "region"),
+                   help="where each emotion's likelihood is taken in PB space (default: the checkpoint's)")
+    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="write reliability.png and pb_posterior.png there")
     p.add_argument("--json", action="store_true", help="print JSON (default: a short table)")
     p.set_defaults(func=_recognize)
 
     p = sub.add_parser("generate", help="generation mode: closed-loop clips from trained, midpoint or given PBs")
     p.add_argument("--model", required=True, type=Path)
     p.add_argument("--pb", default="trained", help="'trained', 'midpoints' or a point 'X,Y' in (0, 1)^2")
+    p.add_argument("--emotion", default=None, metavar="MIX",
+                   help="generate from a distribution over emotions instead, e.g. joy:0.7,sadness:0.3: "
+                        "the PB is the weighted mean of the emotions' trained PBs (unlisted emotions share "
+                        "the rest of 1)")
+    _add_prior_arguments(p, "the state S from a context (Eq. 2's P(S|E)) instead of --pb", prior=False)
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--fps", type=float, default=None, help="output rate (default 120 Hz for full view, else the model's)")
     p.add_argument("--out", required=True, type=Path, help="folder for the .npz clips")
     p.set_defaults(func=_generate)
 
 
+def _add_prior_arguments(p: argparse.ArgumentParser, what: str, prior: bool = True) -> None:
+    """--prior (optionally), --context and --context-table."""
+    if prior:
+        p.add_argument("--prior", default=None, metavar="DIST",
+                       help=f"{what}: e.g. joy:0.4,sadness:0.1 (unlisted emotions share the rest; default uniform)")
+    p.add_argument("--context", default=None, metavar="LABEL",
+                   help=f"{what} from a context label of --context-table (e.g. praised, threatened)")
+    p.add_argument("--context-table", type=Path, default=None, metavar="JSON",
+                   help="context table file (default: the shipped emosim/model/contexts/default.json)")
+
+
+def _distribution(args: argparse.Namespace, emotions: list[str], text: str | None):
+    """(E,) distribution from a DIST string or --context (None if neither); both given is an error."""
+    from emosim.errors import ConfigError
+    from emosim.model.context import (as_distribution, context_distribution, default_context_table,
+                                      load_context_table)
+
+    if text is not None and args.context is not None:
+        raise ConfigError("give either a distribution or --context, not both")
+    if args.context is not None:
+        table = load_context_table(args.context_table) if args.context_table else default_context_table()
+        return context_distribution(args.context, table, emotions)
+    if args.context_table is not None:
+        raise ConfigError("--context-table needs --context LABEL")
+    return None if text is None else as_distribution(text, emotions)
+
+
 def _load_clips(data: str, behaviour: str | None, view: str, subject: str | None, takes: tuple[int, ...]):
+    """The labelled clips of a data source: 'synth' (those takes) or a folder."""
+    return [c for _, c in _load_files(data, behaviour, view, subject, takes)]
+
+
+def _load_files(data: str, behaviour: str | None, view: str, subject: str | None, takes: tuple[int, ...]):
+    """[(file, clip)]: the file each clip came from ('synth/NAME' for synthetic clips)."""
     from emosim.constants import EMOTIONS
     from emosim.errors import DataError
 
@@ -66,24 +125,30 @@ def _load_clips(data: str, behaviour: str | None, view: str, subject: str | None
 
         subj = subject or "s2"
         make = synth_kinect_clip if view == "upper" else synth_clip
-        return [make(e, behaviour, subject=subj, take=k) for e in EMOTIONS for k in takes]
+        clips = [make(e, behaviour, subject=subj, take=k) for e in EMOTIONS for k in takes]
+        return [(f"synth/{c.name}", c) for c in clips]
     folder = Path(data)
     if not folder.is_dir():
         raise DataError(f"--data {data!r}: expected 'synth' or a folder of clips")
-    from emosim.data.dataset import Dataset
+    from emosim.data.dataset import SUPPORTED_SUFFIXES, Dataset
 
     clips = list(Dataset.from_dir(folder))
-    keep = [c for c in clips if c.emotion in EMOTIONS and (behaviour is None or c.behaviour == behaviour)
-            and (subject is None or c.subject == subject)]
+    files = sorted(p for p in folder.glob("*") if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES)
+    if len(files) != len(clips):  # from_dir reads these files in this order
+        files = [Path(c.source or c.name) for c in clips]
+    keep = [(str(f), c) for f, c in zip(files, clips) if c.emotion in EMOTIONS
+            and (behaviour is None or c.behaviour == behaviour) and (subject is None or c.subject == subject)]
     if not keep:
         raise DataError(f"{folder}: no clips with behaviour {behaviour!r}, subject {subject!r} and one of the emotions "
                         f"{', '.join(EMOTIONS)} (found {len(clips)} clips)")
-    return [c.upper() if view == "upper" else c for c in keep]
+    return [(f, c.upper() if view == "upper" else c) for f, c in keep]
 
 
 def _train(args: argparse.Namespace) -> int:
     from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+    from emosim.model.bayes_filter import calibrate_stream
     from emosim.model.config import get_preset
+    from emosim.model.posterior import calibrate
     from emosim.model.train import train
 
     preset = get_preset(args.preset)
@@ -94,73 +159,142 @@ def _train(args: argparse.Namespace) -> int:
     if args.interval_prior is not None:
         preset = preset.with_(interval_prior=args.interval_prior)
     clips = _load_clips(args.data, args.behaviour, args.view, args.subject, args.takes)
+    validation = (_load_clips(args.validation, args.behaviour, args.view, args.subject, args.validation_takes)
+                  if args.validation is not None else None)
     resume = None
     if args.resume:
         model, state = load_checkpoint(args.out)
         resume = (model, state)
         preset = model.preset
     res = train(clips, preset, view=args.view, epochs=args.epochs, resume=resume, progress=True)
-    save_checkpoint(args.out, res.model, res.state)
-    m = res.model
+    m = calibrate_stream(calibrate(res.model, validation), validation) if validation else res.model
+    save_checkpoint(args.out, m, res.state)
     print(json.dumps({"model": str(args.out), "clips": len(clips), "epochs": res.state.epoch,
                       "train_seconds": round(res.seconds, 3), "final_loss": res.final_loss,
                       "min_pb_distance": m.min_pb_distance(), "min_centroid_distance": m.min_centroid_distance(),
-                      "trained_pb": {n: c.tolist() for n, c in zip(*m.centroids())}}, indent=2))
+                      "trained_pb": {n: c.tolist() for n, c in zip(*m.centroids())},
+                      **_likelihood_summary(m)}, indent=2))
+    return 0
+
+
+def _likelihood_summary(model) -> dict:
+    """The posterior's settings for JSON output."""
+    lik = model.likelihood
+    return {"temperature": lik.temperature, "stream_temperature": lik.stream_temperature,
+            "calibrated": lik.calibrated, "validation_clips": lik.n_validation,
+            "pb_mode": lik.pb_mode} if lik is not None else {"temperature": None, "calibrated": False}
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from emosim.model.bayes_filter import calibrate_stream
+    from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+    from emosim.model.posterior import calibrate
+
+    model, state = load_checkpoint(args.model)
+    subject = model.subjects[0] if args.data == "synth" else None
+    clips = _load_clips(args.data, model.behaviour, model.encoder.view, subject, args.takes)
+    model = calibrate_stream(calibrate(model, clips, pb_mode=args.pb_mode), clips)
+    save_checkpoint(args.model, model, state)
+    print(json.dumps({"model": str(args.model), "clips": len(clips), **_likelihood_summary(model)}, indent=2))
     return 0
 
 
 def _recognize(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from emosim.model.calibration import calibration
     from emosim.model.checkpoint import load_checkpoint
-    from emosim.model.recognize import StreamingRecognizer, distance_table, recognize
+    from emosim.model.posterior import emotion_posterior
+    from emosim.model.recognize import distance_table, recognize
 
     model, _ = load_checkpoint(args.model)
     view = model.encoder.view
     subject = model.subjects[0] if args.data == "synth" else None
-    clips = _load_clips(args.data, model.behaviour, view, subject, args.takes)
+    files = _load_files(args.data, model.behaviour, view, subject, args.takes)
+    clips = [c for _, c in files]
+    prior = _distribution(args, model.emotion_names, args.prior)  # bad input fails before the long part
     rec = recognize(model, clips, progress=True)
     truth = [c.emotion for c in clips]
     names, table = distance_table(model, rec, truth)
+    post = emotion_posterior(model, clips, prior, pb_mode=args.pb_mode)
+    known = [t in post.emotions for t in truth]  # a clip of an emotion the model lacks cannot be scored
+    cal = calibration(post.posterior[known], post.truth_index([t for t, k in zip(truth, known) if k]))
     out = {"model": str(args.model), "clips": len(clips), "accuracy": rec.accuracy(truth),
-           "emotions": names,
+           "accuracy_map": cal.accuracy, "ece": cal.ece, "brier": cal.brier, "nll": cal.nll,
+           "emotions": names, "prior": {e: float(p) for e, p in zip(names, np.exp(post.log_prior[0]))},
+           **_likelihood_summary(model), "pb_mode": post.pb_mode, "reliability": list(cal.bins),
            "distance_table": {"rows_train": names, "cols_recognised": names,
                               "values": [[None if np.isnan(v) else float(v) for v in row] for row in table]},
            "iterations": rec.iterations.tolist(), "iterations_mean": float(rec.iterations.mean()),
            "converged": rec.converged.tolist(),
            "results": [{"clip": c.name, "truth": c.emotion, "recognised": l, "confidence": float(k),
-                        "pb": p.tolist()} for c, l, k, p in zip(clips, rec.labels, rec.confidence, rec.pb)]}
+                        "pb": p.tolist()} for c, l, k, p in zip(clips, rec.labels, rec.confidence, rec.pb)],
+           "per_clip": [{"file": f, "truth": c.emotion, **post.row(i)} for i, (f, c) in enumerate(files)]}
     if args.stream:
-        stream = []
-        for c in clips:
-            steps = StreamingRecognizer(model).run(c)
-            stream.append({"clip": c.name, "truth": c.emotion, "final": steps[-1].emotion,
-                           "final_confidence": steps[-1].confidence,
-                           "pb_trajectory": [s.pb.round(5).tolist() for s in steps]})
-        out["stream"] = stream
-        out["stream_accuracy"] = float(np.mean([s["final"] == s["truth"] for s in stream]))
+        out.update(_stream(model, clips, prior, args.switch_rate))
+    if args.plots is not None:
+        from emosim.plots import plot_pb_posterior, plot_reliability
+
+        plot_reliability(cal.bins, args.plots / "reliability.png", title=f"{args.model.name}: MAP confidence")
+        plot_pb_posterior(model, args.plots / "pb_posterior.png", rec.pb, post.posterior, truth=truth)
+        out["plots"] = [str(args.plots / "reliability.png"), str(args.plots / "pb_posterior.png")]
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"accuracy {out['accuracy']:.3f} over {len(clips)} clips, mean iterations {out['iterations_mean']:.0f}")
+        print(f"accuracy {out['accuracy']:.3f} (PB nearest), {out['accuracy_map']:.3f} (posterior MAP) over "
+              f"{len(clips)} clips, mean iterations {out['iterations_mean']:.0f}; ECE {cal.ece:.3f}, "
+              f"Brier {cal.brier:.3f}, NLL {cal.nll:.3f}, temperature {post.temperature:.4g}")
         print("train\\rec " + " ".join(f"{n:>8}" for n in names))
         for n, row in zip(names, table):
             print(f"{n:>9} " + " ".join(f"{v:8.4f}" for v in row))
     return 0
 
 
+def _stream(model, clips, prior, switch_rate: float) -> dict:
+    """Both streaming readings of every clip: the PB lag (paper) and the Bayes filter."""
+    import numpy as np
+
+    from emosim.model.bayes_filter import BayesFilter, FilterConfig
+    from emosim.model.recognize import StreamingRecognizer
+
+    stream = []
+    for c in clips:
+        steps = StreamingRecognizer(model).run(c)
+        filt = BayesFilter(model, FilterConfig(switch_rate_hz=switch_rate), prior=prior).run(c)
+        stream.append({"clip": c.name, "truth": c.emotion, "final": steps[-1].emotion,
+                       "final_confidence": steps[-1].confidence,
+                       "pb_trajectory": [s.pb.round(5).tolist() for s in steps],
+                       "final_map": filt[-1].emotion,
+                       "final_posterior": {e: float(p) for e, p in zip(model.emotion_names, filt[-1].posterior)},
+                       "map_trajectory": [s.emotion for s in filt]})
+    return {"stream": stream, "stream_accuracy": float(np.mean([s["final"] == s["truth"] for s in stream])),
+            "stream_accuracy_map": float(np.mean([s["final_map"] == s["truth"] for s in stream]))}
+
+
 def _generate(args: argparse.Namespace) -> int:
     from emosim.errors import ConfigError
     from emosim.model.checkpoint import load_checkpoint
     from emosim.model.generate import generate, pb_targets
+    from emosim.model.mixture import mixture_pb
 
     if not args.seconds > 0:
         raise ConfigError(f"--seconds {args.seconds}: expected a positive length")
     model, _ = load_checkpoint(args.model)
+    names = model.emotion_names
     fps = args.fps or (120.0 if model.encoder.view == "full" else model.encoder.fps)
-    written = []
-    for name, pb in pb_targets(model, args.pb):
-        clip = generate(model, pb, args.seconds, out_fps=fps)
+    state = _distribution(args, names, args.emotion)
+    if state is not None:
+        label = args.context or "_".join(f"{e}{w:.2f}" for e, w in zip(names, state) if w > 0)
+        targets = [(f"mix_{label}", mixture_pb(model, state), names[int(state.argmax())])]
+    else:
+        targets = [(name, pb, None) for name, pb in pb_targets(model, args.pb)]
+    written, pbs = [], {}
+    for name, pb, emotion in targets:
+        clip = generate(model, pb, args.seconds, out_fps=fps, emotion=emotion)
         written.append(str(clip.save(args.out / f"{model.behaviour or 'any'}_{name}.npz")))
-    print(json.dumps({"written": written}, indent=2), file=sys.stdout)
+        pbs[name] = pb.tolist()
+    out = {"written": written, "pb": pbs}
+    if state is not None:
+        out["state"] = {e: float(w) for e, w in zip(names, state)}
+    print(json.dumps(out, indent=2), file=sys.stdout)
     return 0
