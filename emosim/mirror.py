@@ -1,0 +1,204 @@
+"""The perception-action loop: perceive another's emotion (Eq. 1), answer with one's own motion (Eq. 2).
+
+observed clip -> RNNPB posterior P(S_other | A) -> policy (mirror, contrast,
+a context table) -> own state P(S_self) -> PB (the mixture of centroids)
+-> generated stand / walk -> retarget -> physics -> side-by-side video
+(observed | response) captioned with the posterior, and a JSON summary.
+The response is recognised again by the network that made it, so the
+summary says whether it expresses the state the policy asked for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from emosim.data.clip import Clip
+from emosim.errors import ConfigError, DataError
+from emosim.io import atomic_write_json
+
+__all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "guess_behaviour"]
+
+#: Physics mode of the response (`emosim.sim.TrackConfig.mode`).
+DEFAULT_MODE = "pd"
+
+#: Below this mean root speed a clip counts as standing.
+WALK_SPEED_MPS = 0.3
+
+
+@dataclasses.dataclass(frozen=True)
+class MirrorConfig:
+    """How the loop answers.
+
+    Attributes:
+        policy: "mirror", "contrast" or the path of a context table whose
+            labels are perceived emotions (`emosim.model.mixture.respond`).
+        mode: physics mode of the response.
+        behaviour: "stand" / "walk" of the observed clip (None: its label, else from its speed).
+        response_behaviour: what the humanoid does (None: the observed behaviour).
+        seconds: length of the response (None: the observed clip's, within 2-10 s).
+        prior: P(S) of the observed person ("joy:0.4,..."; None uniform).
+        sim_fps: rate of the retargeted response in physics.
+        cell_size: (width, height) of each half of the video.
+        video_fps: video frame rate.
+        fast_retarget: few retargeting iterations (tests, previews).
+    """
+
+    policy: str = "mirror"
+    mode: str = DEFAULT_MODE
+    behaviour: str | None = None
+    response_behaviour: str | None = None
+    seconds: float | None = None
+    prior: str | None = None
+    sim_fps: float = 60.0
+    cell_size: tuple[int, int] = (400, 300)
+    video_fps: float = 30.0
+    fast_retarget: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("behaviour", "response_behaviour"):
+            if getattr(self, name) not in (None, "stand", "walk"):
+                raise ConfigError(f"{name}={getattr(self, name)!r}: expected stand or walk")
+        if self.seconds is not None and not (np.isfinite(self.seconds) and 0 < self.seconds <= 60):
+            raise ConfigError(f"seconds={self.seconds}: expected a length in (0, 60]")
+        if not (self.sim_fps > 0 and self.video_fps > 0):
+            raise ConfigError(f"sim_fps={self.sim_fps}, video_fps={self.video_fps}: expected positive rates")
+
+
+def guess_behaviour(clip: Clip) -> str:
+    """The clip's behaviour label, else "walk" when its root moves faster than `WALK_SPEED_MPS` on average."""
+    if clip.behaviour in ("stand", "walk"):
+        return clip.behaviour
+    from emosim.data.metrics import emotion_features
+
+    return "walk" if emotion_features(clip)["speed_mps"] > WALK_SPEED_MPS else "stand"
+
+
+def _policy(policy: str):
+    from emosim.model.context import load_context_table
+    from emosim.model.mixture import POLICIES
+
+    if policy in POLICIES:
+        return policy
+    if Path(policy).suffix.lower() == ".json":
+        return load_context_table(policy)
+    raise ConfigError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)} or a context table .json")
+
+
+def _probs(p: np.ndarray, names) -> dict[str, float]:
+    return {e: float(v) for e, v in zip(names, p)}
+
+
+def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config: MirrorConfig = MirrorConfig(),
+               model=None, response_model=None, progress: bool = True) -> dict[str, Any]:
+    """Run the loop on one observed clip; write mirror.mp4, mirror.json and the response clip to out_dir.
+
+    Args:
+        clip_path: any clip file `emosim.data.loaders.load_clip` reads (.npz, .bvh, .mvnx, .csv).
+        out_dir: output folder.
+        config: the loop's settings.
+        model: the perceiving network (a `TrainedRNNPB` of the observed
+            behaviour, 26-joint view); default the cached synthetic one.
+        response_model: the network that answers (default `model` when the
+            behaviours agree, else the cached synthetic one).
+        progress: stage lines on stderr.
+    Returns:
+        The summary written to mirror.json.
+    """
+    from retarget import RetargetConfig, retarget
+
+    from emosim.data.loaders import load_clip
+    from emosim.model.cached import synthetic_model
+    from emosim.model.context import as_distribution, format_distribution
+    from emosim.model.generate import generate
+    from emosim.model.mixture import mixture_pb, respond
+    from emosim.model.posterior import emotion_posterior
+    from emosim.progress import stage
+    from emosim.render import GridCell, render_grid, select_gl_backend
+
+    say = stage if progress else (lambda _msg: None)
+    policy = _policy(config.policy)
+    out = Path(out_dir)
+    observed = load_clip(clip_path)
+    if observed.view != "full":
+        raise DataError(f"{clip_path}: a {observed.view!r} clip; the loop retargets 26-joint clips to the humanoid")
+    behaviour = config.behaviour or guess_behaviour(observed)
+    answer = config.response_behaviour or behaviour
+    if model is None:
+        say(f"perceiving network: synthetic {behaviour} (cached after the first run)")
+        model = synthetic_model(behaviour, progress=progress)
+    if response_model is None:
+        response_model = model if answer == (model.behaviour or behaviour) else synthetic_model(answer, progress=progress)
+    names = model.emotion_names
+    if list(response_model.emotion_names) != list(names):
+        raise ConfigError(f"the perceiving network knows {names}, the answering one {response_model.emotion_names}; "
+                          "expected the same emotions")
+
+    say(f"Eq. 1: posterior of {Path(clip_path).name} ({observed.n_frames} frames, {behaviour})")
+    prior = as_distribution(config.prior, names)
+    seen = emotion_posterior(model, [observed], prior)
+    perceived = seen.posterior[0]
+    state = respond(response_model, perceived, policy)
+    target = names[int(np.argmax(state))]
+    pb = mixture_pb(response_model, state)
+
+    seconds = config.seconds or float(np.clip(observed.duration_s, 2.0, 10.0))
+    say(f"Eq. 2: {answer} for {seconds:.1f} s from state {format_distribution(state, names, top=3)}")
+    response = generate(response_model, pb, seconds, out_fps=config.sim_fps, emotion=target)
+    response = response.replace(source=f"mirror {config.policy} of {Path(clip_path).name} "
+                                       f"pb=({pb[0]:.3f}, {pb[1] if pb.size > 1 else 0.0:.3f})")
+    response.save(out / "response.npz")
+    again = emotion_posterior(response_model, [response])
+
+    say("retargeting observed and response, tracking the response in physics")
+    rcfg = RetargetConfig.fast() if config.fast_retarget else RetargetConfig()
+    shown = observed.resample(config.video_fps) if observed.fps > config.video_fps else observed
+    ref_obs = retarget(shown, config=rcfg)
+    ref_resp = retarget(response, config=rcfg)
+    ref_resp.save(out / "response_ref.npz")
+    select_gl_backend()
+    from emosim.sim import TrackConfig, model_and_spec, track
+
+    body, spec = model_and_spec(ref_resp)
+    roll = track(ref_resp, TrackConfig(mode=config.mode, stop_on_fall=False), model=body, spec=spec)
+    simulated = Clip(positions=roll.keypoints_world_m, fps=roll.fps, behaviour=answer, source="mirror simulated")
+    felt = emotion_posterior(response_model, [simulated]) if simulated.n_frames >= 3 else None
+
+    say("rendering observed | response")
+    policy_name = config.policy if isinstance(policy, str) else Path(config.policy).stem
+    cap_obs = f"observed {behaviour}\n" + format_distribution(perceived, names, top=3)
+    cap_resp = (f"response ({policy_name}): {answer}\nstate {format_distribution(state, names, top=2)}\n"
+                f"PB ({pb[0]:.2f}, {pb[1] if pb.size > 1 else 0.0:.2f}) | {config.mode}")
+    cells = [[GridCell(ref_obs.model(), ref_obs.qpos, ref_obs.fps, label=cap_obs, skeleton=ref_obs.target_positions_m),
+              GridCell(body, roll.qpos, roll.fps, label=cap_resp, skeleton=ref_resp.target_positions_m[:roll.n_frames])]]
+    video = render_grid(out / "mirror.mp4", cells, cell_size=config.cell_size, out_fps=config.video_fps,
+                        show_progress=progress)
+
+    summary = {
+        "observed": {"file": str(clip_path), "frames": observed.n_frames, "fps": observed.fps,
+                     "behaviour": behaviour, "label": observed.emotion},
+        "prior": _probs(np.exp(seen.log_prior[0]), names),
+        "posterior": _probs(perceived, names),
+        "log_likelihood": _probs(seen.log_likelihood[0], names),
+        "map": seen.labels[0],
+        "temperature": seen.temperature, "pb_mode": seen.pb_mode,
+        "policy": config.policy,
+        "state": _probs(state, names),
+        "target": target,
+        "response": {"behaviour": answer, "seconds": seconds, "pb": pb.tolist(), "clip": str(out / "response.npz"),
+                     "recognised": again.labels[0], "posterior": _probs(again.posterior[0], names),
+                     "matches_target": again.labels[0] == target},
+        "physics": {"mode": roll.mode, "frames": ref_resp.n_frames, "frames_simulated": roll.n_frames,
+                    "fell": roll.fell, "time_to_fall_s": roll.time_to_fall_s, "stop_reason": roll.stop_reason,
+                    "simulated_recognised": felt.labels[0] if felt is not None else None,
+                    "simulated_posterior": _probs(felt.posterior[0], names) if felt is not None else None},
+        "video": str(video),
+        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(config).items()},
+    }
+    atomic_write_json(out / "mirror.json", summary)
+    say(f"done: {video}")
+    return summary

@@ -1,0 +1,55 @@
+"""Networks trained once and kept: the project's synthetic stand / walk networks, calibrated.
+
+`synthetic_model` is what a command uses when the user names no checkpoint
+(`emosim mirror`): the `fast` preset on the synthetic performer s2's takes
+0 and 1 of every emotion, its posterior's temperatures (batch and stream)
+fitted on takes 4 and 5, saved under $EMOSIM_CACHE/models keyed by everything that changes it.
+"""
+
+from __future__ import annotations
+
+from emosim.constants import EMOTIONS
+from emosim.model.trained import TrainedRNNPB
+
+__all__ = ["synthetic_model", "SYNTHETIC_TRAIN_TAKES", "SYNTHETIC_VALIDATION_TAKES"]
+
+#: Takes the cached synthetic networks learn from, and those their temperature is fitted on.
+SYNTHETIC_TRAIN_TAKES: tuple[int, ...] = (0, 1)
+SYNTHETIC_VALIDATION_TAKES: tuple[int, ...] = (4, 5)
+
+_VERSION = 1  # bump when training or calibration changes what a cached file holds
+
+
+def synthetic_model(behaviour: str, view: str = "full", seed: int = 0, use_cache: bool = True,
+                    progress: bool = False) -> TrainedRNNPB:
+    """The calibrated `fast` network for one behaviour on the synthetic data, from the cache or trained now.
+
+    Args:
+        behaviour: "stand" or "walk".
+        view: "full" (26 joints, 120 Hz clips) or "upper" (the noisy 30 Hz Kinect view).
+        seed: training seed.
+        use_cache: read and write $EMOSIM_CACHE/models.
+        progress: training progress bar on stderr.
+    """
+    from emosim.cache import cache_dir, cache_key
+    from emosim.data.synth import synth_clip, synth_kinect_clip
+    from emosim.model.bayes_filter import calibrate_stream
+    from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+    from emosim.model.config import get_preset
+    from emosim.model.posterior import calibrate
+    from emosim.model.train import train
+
+    preset = get_preset("fast").with_(seed=seed)
+    make = synth_kinect_clip if view == "upper" else synth_clip
+    key = cache_key("synthetic-model", _VERSION, behaviour, view, preset.to_dict(), SYNTHETIC_TRAIN_TAKES,
+                    SYNTHETIC_VALIDATION_TAKES)
+    path = cache_dir("models") / f"synthetic_{behaviour}_{view}_{key}.pt"
+    if use_cache and path.is_file():
+        return load_checkpoint(path)[0]
+    clips = [make(e, behaviour, take=k) for e in EMOTIONS for k in SYNTHETIC_TRAIN_TAKES]
+    result = train(clips, preset, view=view, progress=progress)
+    validation = [make(e, behaviour, take=k) for e in EMOTIONS for k in SYNTHETIC_VALIDATION_TAKES]
+    model = calibrate_stream(calibrate(result.model, validation), validation)
+    if use_cache:
+        save_checkpoint(path, model, result.state, write_config=False)
+    return model

@@ -1,0 +1,64 @@
+"""The perception-action loop: posterior of an observed clip -> policy -> regulated response in physics -> video."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from emosim.cli.main import main
+from emosim.errors import ConfigError
+from emosim.mirror import DEFAULT_MODE, MirrorConfig, guess_behaviour
+from emosim.model.checkpoint import save_checkpoint
+from emosim.model.config import fast
+from emosim.model.train import train
+
+from rnnpb_toy import toy_clip
+
+EMO = ("joy", "sadness", "fear")
+
+
+def test_config_and_behaviour_guess():
+    assert DEFAULT_MODE == MirrorConfig().mode == "pd"
+    with pytest.raises(ConfigError, match="behaviour='run'"):
+        MirrorConfig(behaviour="run")
+    with pytest.raises(ConfigError, match="seconds"):
+        MirrorConfig(seconds=0)
+    walk = toy_clip("joy", "walk", seconds=1.0)
+    assert guess_behaviour(walk) == "walk"
+    assert guess_behaviour(walk.replace(behaviour=None)) == "walk"  # 1.4 m/s
+    assert guess_behaviour(toy_clip("joy", "stand", seconds=1.0).replace(behaviour=None)) == "stand"
+
+
+@pytest.mark.slow
+def test_mirror_answers_an_observed_clip_with_the_state_its_policy_asks_for(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    clips = [toy_clip(e, "walk", take=k, seconds=1.5, fps=30.0) for e in EMO for k in (0, 1)]
+    model = train(clips, fast().with_(hidden=24, epochs=100, alpha_start=20, alpha_ramp=60, interval_prior=0.0)).model
+    ckpt = save_checkpoint(tmp_path / "walk.pt", model)
+    observed = toy_clip("sadness", "walk", take=4, seconds=1.5, fps=30.0)
+    observed.save(tmp_path / "seen.npz")
+    table = tmp_path / "cheer.json"
+    table.write_text(json.dumps({"name": "cheer up", "contexts": {e: {"joy": 1.0} for e in EMO}}))
+    out = tmp_path / "out"
+    # the table answers every perceived emotion with joy: a target the observed sadness does not give away
+    assert main(["mirror", str(tmp_path / "seen.npz"), "--out", str(out), "--model", str(ckpt), "--policy", str(table),
+                 "--seconds", "1.0", "--size", "96x72", "--fast-retarget"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    post = summary["posterior"]
+    assert set(post) == set(EMO) and sum(post.values()) == pytest.approx(1.0)
+    assert summary["map"] == max(post, key=post.get)
+    assert summary["target"] == "joy" and summary["state"]["joy"] == pytest.approx(1.0)
+    names, cents = model.centroids()
+    state = np.array([summary["state"][n] for n in names])
+    assert np.allclose(summary["response"]["pb"], state @ cents)  # the PB is the state's mixture
+    assert summary["response"]["recognised"] == "joy" and summary["response"]["matches_target"]
+    assert summary["physics"]["mode"] == "pd" and summary["physics"]["frames_simulated"] >= 2
+    assert json.loads((out / "mirror.json").read_text()) == summary
+    for name in ("mirror.mp4", "response.npz", "response_ref.npz"):
+        assert (out / name).stat().st_size > 0
+    from emosim.render import video_info
+
+    info = video_info(out / "mirror.mp4")
+    assert (info["width"], info["height"]) == (192, 72)  # observed | response side by side
