@@ -109,3 +109,17 @@ def test_canonicalise_faces_x_starts_at_origin_floor_zero(walk_clip):
     assert clip.positions[-1, 0, 0] == pytest.approx(2.0, abs=1e-9)
     np.testing.assert_allclose(clip.positions, walk_clip.positions, atol=1e-9)
     assert bone_length_cv(clip.positions) < 1e-12
+
+
+def test_mirrored_swaps_sides_across_the_x_z_plane(walk_clip):
+    rng = np.random.default_rng(0)
+    clip = walk_clip.replace(positions=walk_clip.positions + rng.normal(0, 0.01, walk_clip.positions.shape))
+    m = clip.mirrored()
+    L, R = C.JOINT_INDEX["LeftHand"], C.JOINT_INDEX["RightHand"]
+    assert np.allclose(m.positions[:, L], clip.positions[:, R] * [1, -1, 1])
+    assert np.allclose(m.positions[:, C.JOINT_INDEX["Head"]], clip.positions[:, C.JOINT_INDEX["Head"]] * [1, -1, 1])
+    assert np.allclose(m.mirrored().positions, clip.positions)  # an involution
+    assert np.allclose(heading_angles(m.positions), -heading_angles(clip.positions), atol=1e-9)
+    up = clip.upper()
+    assert np.allclose(up.mirrored().positions, m.upper().positions)  # the upper view mirrors the same way
+    assert (m.emotion, m.take, m.source) == (clip.emotion, clip.take, "mirrored test")

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from emosim.constants import BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, LABELS, NUM_JOINTS, UPPER_BODY_INDICES
+from emosim.constants import (BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, JOINT_NAMES, LABELS, NUM_JOINTS,
+                              UPPER_BODY_INDICES, swap_side)
 from emosim.data.skeleton import check_positions, heading_vectors, rotation_z, to_flat, upper_body
 from emosim.errors import DataError
 from emosim.io import atomic_save_npz
@@ -113,6 +114,20 @@ class Clip:
         for k in range(flat.shape[1]):
             out[:, k] = np.interp(t_new, t_old, flat[:, k])
         return self.replace(positions=out.reshape(n_new, -1, 3), fps=fps)
+
+    def mirrored(self) -> "Clip":
+        """The left-right mirror image: y -> -y (the x-z plane) and every Left joint swapped with its Right one.
+
+        A canonical clip (facing +X, left = +Y) stays canonical; a walk that
+        turns left becomes one that turns right. Used to double the takes of
+        motions whose emotion does not depend on the side (a sad walk
+        mirrored is a sad walk).
+        """
+        names = [JOINT_NAMES[i] for i in (range(NUM_JOINTS) if self.view == "full" else UPPER_BODY_INDICES)]
+        perm = [names.index(swap_side(n)) for n in names]
+        pos = np.array(self.positions)[:, perm]
+        pos[..., 1] *= -1.0
+        return self.replace(positions=pos, source=f"mirrored {self.source}".strip())
 
     def canonicalise(self, floor_percentile: float = 1.0) -> "Clip":
         """Floor at z = 0, facing +X at frame 0, pelvis (or torso) at the origin.

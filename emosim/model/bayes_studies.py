@@ -1,0 +1,392 @@
+"""The figures of the Bayesian layer (Eq. 1 and 2), measured on data the project makes and on Bandai.
+
+* `synthetic_study`: Case 1 (26-joint walk, stand) or Case 2 (9-joint
+  upper body) on the synthetic performer: train on takes 0-1, fit the
+  temperature (and the PB-distance softmax baseline's scale) on takes 2-3,
+  score unseen takes 4-9: PB-nearest accuracy beside the posterior's MAP
+  accuracy, ECE, Brier and NLL, for both `pb_mode`s.
+* `bandai_study`: leave one content out over the Bandai walks (each
+  content's walk of an emotion is that emotion's one take there); the
+  temperature, the baseline's scale and the `pb_mode` of each outer fold
+  come from an inner leave-one-content-out over its training contents, so
+  no number is fitted on a test take.
+* `stream_report` (part of `synthetic_study`): every ordered pair of
+  emotions stitched into one stream (`stitch`: one unseen take of A, then
+  one of B), run through the Bayes filter (its temperature fitted on
+  stitched validation takes) and the PB-lag `StreamingRecognizer`; how
+  long each takes to switch.
+* `prior_check`: the posterior under a prior concentrated on a wrong
+  emotion against prior x likelihood renormalised by hand.
+
+`python -m emosim.model.bayes_studies synthetic|bandai --out DIR` writes
+the JSON reports and the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from emosim.constants import EMOTIONS
+from emosim.data.clip import Clip
+from emosim.errors import DataError
+from emosim.io import atomic_write_json
+from emosim.model.bayes_filter import BayesFilter, FilterConfig, calibrate_stream, stitch
+from emosim.model.calibration import calibration, distance_softmax, fit_distance_scale
+from emosim.model.config import Preset, get_preset
+from emosim.model.likelihood import PB_MODES
+from emosim.model.posterior import EmotionPosterior, bayes, emotion_posterior, fit_temperature
+from emosim.model.recognize import StreamingRecognizer, recognize
+from emosim.model.train import train
+from emosim.model.trained import TrainedRNNPB
+
+__all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study", "prior_check", "score_posteriors",
+           "SWITCH_WITHIN_S"]
+
+#: The switching figure's deadline (seconds after the true change).
+SWITCH_WITHIN_S = 1.5
+
+
+def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) -> dict:
+    """When a per-frame label sequence takes up `target` after frame `seam`.
+
+    Returns:
+        {"reached_s": first time at or after the seam with the target label,
+         "settled_s": time from which it holds the target to the end},
+        seconds after the seam; None where that never happens.
+    """
+    lab = list(labels)[seam:]
+    hit = [i for i, l in enumerate(lab) if l == target]
+    settled = None
+    for i in range(len(lab) - 1, -1, -1):
+        if lab[i] != target:
+            settled = i + 1 if i + 1 < len(lab) else None
+            break
+    else:
+        settled = 0 if lab else None
+    return {"reached_s": hit[0] / fps if hit else None, "settled_s": settled / fps if settled is not None else None}
+
+
+def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterConfig = FilterConfig(),
+                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness")) -> dict:
+    """Every ordered pair (A, B) of `clips` (one per emotion) stitched, through both streaming readings.
+
+    Per pair: switch latencies of the filter's MAP and of the PB-nearest
+    label (`switch_latency`), the fraction of frames each gets right on A
+    after `warmup_s` and on B after `SWITCH_WITHIN_S`, and the filter's mean
+    per-frame NLL of the true label. The pair `keep` also keeps its
+    per-frame trajectories (for the figure).
+    """
+    out, fps = [], model.encoder.fps
+    kept = None
+    for a, b in itertools.permutations([e for e in model.emotion_names if e in clips], 2):
+        stream, seam = stitch(clips[a], clips[b])
+        stream = stream.resample(fps) if abs(stream.fps - fps) > 1e-9 else stream
+        seam = int(round(seam * fps / clips[a].fps))
+        filt = BayesFilter(model, config).run(stream)
+        lag = StreamingRecognizer(model).run(stream)
+        truth = [a] * seam + [b] * (len(filt) - seam)
+        post = np.stack([s.posterior for s in filt])
+        y = np.array([model.emotion_names.index(t) for t in truth])
+        w0, w1 = int(warmup_s * fps), seam + int(SWITCH_WITHIN_S * fps)
+        row = {"first": a, "second": b, "frames": len(filt), "seam_frame": seam,
+               "map": switch_latency([s.emotion for s in filt], seam, b, fps),
+               "pb_nearest": switch_latency([s.emotion for s in lag], seam, b, fps),
+               "map_right_on_first": float(np.mean([s.emotion == a for s in filt[w0:seam]])),
+               "map_right_on_second": float(np.mean([s.emotion == b for s in filt[w1:]])),
+               "pb_right_on_first": float(np.mean([s.emotion == a for s in lag[w0:seam]])),
+               "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])),
+               "filter_nll_per_frame": float(-np.mean(np.log(np.maximum(post[np.arange(len(y)), y], 1e-12))))}
+        for k in ("map", "pb_nearest"):
+            s = row[k]["settled_s"]
+            row[k]["within"] = bool(s is not None and s <= SWITCH_WITHIN_S)
+        out.append(row)
+        if keep == (a, b):
+            kept = {"first": a, "second": b, "fps": fps, "seam_frame": seam, "posterior": post.tolist(),
+                    "pb_confidence": [s.confidence for s in lag], "pb_labels": [s.emotion for s in lag]}
+    settled = lambda k: [r[k]["settled_s"] for r in out if r[k]["settled_s"] is not None]  # noqa: E731
+    return {"config": {"switch_rate_hz": config.switch_rate_hz, "window": config.window,
+                       "emission_frames": config.emission_frames, "temperature": config.temperature},
+            "pairs": out, "n_pairs": len(out),
+            "map_within": int(sum(r["map"]["within"] for r in out)),
+            "pb_nearest_within": int(sum(r["pb_nearest"]["within"] for r in out)),
+            "map_settled_median_s": float(np.median(settled("map"))) if settled("map") else None,
+            "pb_nearest_settled_median_s": float(np.median(settled("pb_nearest"))) if settled("pb_nearest") else None,
+            "kept": kept}
+
+
+def score_posteriors(posterior: np.ndarray, truth_index: np.ndarray) -> dict:
+    """calibration() as plain data without the bins' detail."""
+    return calibration(posterior, truth_index).to_dict()
+
+
+def _posteriors(model: TrainedRNNPB, clips: Sequence[Clip]) -> dict[str, EmotionPosterior]:
+    """Untempered posteriors of the clips in each pb_mode."""
+    lik = model.likelihood.replace(temperature=1.0)
+    return {m: emotion_posterior(model, clips, pb_mode=m, likelihood=lik) for m in PB_MODES}
+
+
+def _scores(raw: dict[str, EmotionPosterior], distances: np.ndarray, y: np.ndarray, temps: dict[str, float],
+            tau: float, pb_labels: Sequence[str], names: Sequence[str]) -> dict:
+    """Test scores: PB-nearest accuracy, the baseline and each pb_mode at its fitted temperature (with posteriors)."""
+    base = distance_softmax(distances, tau)
+    rows = {"pb_nearest_accuracy": float(np.mean([names.index(l) == t for l, t in zip(pb_labels, y)])),
+            "baseline_distance_softmax": {"tau": tau, **score_posteriors(base, y), "posterior": base.tolist()}}
+    for m, post in raw.items():
+        p = bayes(post.raw_log_likelihood / temps[m], np.zeros(len(names)))
+        rows[m] = {"temperature": temps[m], "temperature_at_bound": bool(temps[m] <= 1.0 + 1e-9),
+                   **score_posteriors(p, y), "labels": [names[i] for i in np.argmax(p, 1)], "posterior": p.tolist()}
+    return rows
+
+
+def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, train_takes: Sequence[int] = (0, 1),
+                    validation_takes: Sequence[int] = (2, 3), test_takes: Sequence[int] = tuple(range(4, 10)),
+                    subject: str = "s2", duration_s: float = 5.0, streams: bool = True,
+                    progress: bool = False) -> tuple[dict, TrainedRNNPB]:
+    """Eq. 1 on unseen synthetic takes; case "walk" / "stand" (Case 1, 26 joints) or "upper" (Case 2, Kinect).
+
+    `duration_s`: length of every take (a stream is two of them). Returns (report, model).
+    """
+    from emosim.data.synth import synth_clip, synth_kinect_clip
+
+    if case not in ("walk", "stand", "upper"):
+        raise DataError(f"unknown case {case!r}; expected walk, stand or upper")
+    behaviour, view = ("stand", "upper") if case == "upper" else (case, "full")
+    make = synth_kinect_clip if view == "upper" else synth_clip
+    clips = lambda takes: [make(e, behaviour, subject=subject, take=k, duration_s=duration_s)  # noqa: E731
+                           for e in EMOTIONS for k in takes]
+    tr, va, te = clips(train_takes), clips(validation_takes), clips(test_takes)
+    preset = (preset or get_preset("fast")).with_(seed=seed)
+    res = train(tr, preset, view=view, progress=progress)
+    model = res.model
+    names = model.emotion_names
+    yv = np.array([names.index(c.emotion) for c in va])
+    yt = np.array([names.index(c.emotion) for c in te])
+    raw_v = _posteriors(model, va)
+    temps = {m: fit_temperature(p.raw_log_likelihood, yv) for m, p in raw_v.items()}
+    rec_v, rec_t = recognize(model, va), recognize(model, te)
+    tau = fit_distance_scale(rec_v.distances, yv)
+    raw_t = _posteriors(model, te)
+    report = {"case": case, "seed": seed, "preset": preset.name, "train_takes": list(train_takes),
+              "validation_takes": list(validation_takes), "test_takes": list(test_takes),
+              "train_seconds": res.seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
+                                                                   for m, p in raw_v.items()},
+              "test": _scores(raw_t, rec_t.distances, yt, temps, tau, rec_t.labels, names),
+              "truth": [c.emotion for c in te], "pb_nearest_labels": rec_t.labels, "pb_recognised": rec_t.pb.tolist()}
+    c = raw_t["centroid"]
+    tempered = dataclasses.replace(c, log_likelihood=c.raw_log_likelihood / temps["centroid"],
+                                   temperature=temps["centroid"]).with_prior(np.zeros(len(names)))
+    report["prior_check"] = prior_check(tempered, [names[(names.index(t) + 1) % len(names)] for t in report["truth"]])
+    model.likelihood = model.likelihood.replace(temperature=temps["centroid"], n_validation=len(va))
+    if streams:
+        model = calibrate_stream(model, va)  # stitched validation takes; the report's streams are test takes
+        report["stream_temperature"] = model.likelihood.stream_temperature
+        by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
+        report["streams"] = stream_report(model, by_emotion)
+    return report, model
+
+
+def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | None = None,
+                 contents: Sequence[str] | None = None, mirror: bool = False, progress: bool = False) -> dict:
+    """Nested leave-one-content-out Eq. 1 on the Bandai walks (see the module docstring).
+
+    `mirror`: every network also learns the left-right mirror image of each
+    of its training walks (`Clip.mirrored`, same emotion and PB): with one
+    take per content, a held-out walk-left then has a mirrored walk-right
+    beside it in training.
+    """
+    from emosim.data.bandai import load_bandai
+    from emosim.model.case_studies import BANDAI_WALKS
+
+    contents = list(contents or BANDAI_WALKS)
+    folder = Path(data_dir)
+    clips: dict[tuple[str, str], Clip] = {}
+    for content in contents:
+        for path in sorted(folder.glob(f"dataset-1_{content}_*.bvh")):
+            clip = load_bandai(path)
+            if clip.emotion in EMOTIONS:
+                clips[(content, clip.emotion)] = clip.replace(source=str(path))
+    if not clips:
+        raise DataError(f"{folder}: no Bandai walk files dataset-1_{{{','.join(contents)}}}_*.bvh")
+    preset = (preset or get_preset("fast")).with_(seed=seed)
+    def fit(held: set[str]) -> TrainedRNNPB:
+        tr = [c for (k, _), c in clips.items() if k not in held]
+        return train(tr + ([c.mirrored() for c in tr] if mirror else []), preset, progress=progress).model
+
+    folds = []
+    for held in contents:
+        te = [c for (k, _), c in clips.items() if k == held]
+        # inner folds: validation predictions of models that never saw `held`
+        val_raw: dict[str, list[np.ndarray]] = {m: [] for m in PB_MODES}
+        val_d, val_y = [], []
+        for inner in (c for c in contents if c != held):
+            m_in = fit({held, inner})
+            va = [c for (k, _), c in clips.items() if k == inner]
+            names = m_in.emotion_names
+            for mode, p in _posteriors(m_in, va).items():
+                val_raw[mode].append(p.raw_log_likelihood)
+            val_d.append(recognize(m_in, va).distances)
+            val_y += [names.index(c.emotion) for c in va]
+        yv = np.array(val_y)
+        temps = {m: fit_temperature(np.concatenate(v), yv) for m, v in val_raw.items()}
+        val_acc = {m: float(np.mean(np.concatenate(v).argmax(1) == yv)) for m, v in val_raw.items()}
+        keep = max(PB_MODES, key=lambda m: (val_acc[m], m == "centroid"))  # ties: the simpler one
+        tau = fit_distance_scale(np.concatenate(val_d), yv)
+        model = fit({held})
+        names = model.emotion_names
+        rec = recognize(model, te)
+        yt = np.array([names.index(c.emotion) for c in te])
+        folds.append({"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
+                      "validation_accuracy": val_acc, "pb_mode_kept": keep, "pb_nearest_labels": rec.labels,
+                      "test": _scores(_posteriors(model, te), rec.distances, yt, temps, tau, rec.labels, names),
+                      "y": yt.tolist()})
+    return {**_pool_folds(folds, seed), "mirror": mirror}
+
+
+def _pool_folds(folds: list[dict], seed: int) -> dict:
+    """Scores over all held-out takes of the folds together (each fold with its own fitted temperature)."""
+    y = np.concatenate([f["y"] for f in folds])
+    pooled = lambda key: np.concatenate([np.asarray(f["test"][key]["posterior"]) for f in folds])  # noqa: E731
+    kept = np.concatenate([np.asarray(f["test"][f["pb_mode_kept"]]["posterior"]) for f in folds])
+    return {"seed": seed, "folds": folds, "n": int(len(y)),
+            "pb_nearest_accuracy": float(np.mean([l == t for f in folds
+                                                  for l, t in zip(f["pb_nearest_labels"], f["truth"])])),
+            "baseline_distance_softmax": score_posteriors(pooled("baseline_distance_softmax"), y),
+            **{m: score_posteriors(pooled(m), y) for m in PB_MODES},
+            "kept": score_posteriors(kept, y), "pb_mode_kept": [f["pb_mode_kept"] for f in folds],
+            "validation_accuracy": {m: float(np.mean([f["validation_accuracy"][m] for f in folds])) for m in PB_MODES}}
+
+
+def prior_check(post: EmotionPosterior, wrong: Sequence[str], mass: float = 0.9) -> dict:
+    """Eq. 1 with a prior of `mass` on a wrong emotion per sequence, against prior x likelihood by hand.
+
+    Args:
+        post: posteriors under a uniform prior (so the posterior is the normalised likelihood).
+        wrong: per sequence, the emotion the prior favours.
+        mass: its prior probability (the others share 1 - mass).
+    Returns:
+        max_abs_error: largest difference between `with_prior`'s posterior and
+        prior x likelihood renormalised by hand; max_log_odds_error: the same for
+        the log-odds of the favoured emotion against every other (Bayes: they
+        move by exactly log(mass / other's prior), also where the posterior
+        underflows); how many MAP labels move to the favoured emotion; the mean
+        posterior on it before and after.
+    """
+    E = len(post.emotions)
+    prior = np.full((len(wrong), E), (1.0 - mass) / (E - 1))
+    idx = np.array([post.emotions.index(w) for w in wrong])
+    rows = np.arange(len(idx))
+    prior[rows, idx] = mass
+    moved = post.with_prior(np.log(prior))
+    lik = np.exp(post.log_likelihood - post.log_likelihood.max(1, keepdims=True))
+    hand = prior * lik / (prior * lik).sum(1, keepdims=True)
+    before, after = post.log_posterior, moved.log_posterior
+    shift = (after[rows, idx][:, None] - after) - (before[rows, idx][:, None] - before)
+    expected = np.log(mass) - np.log(prior)
+    return {"mass": mass, "n": len(wrong), "max_abs_error": float(np.abs(moved.posterior - hand).max()),
+            "max_log_odds_error": float(np.abs(shift - expected).max()),
+            "map_moved_to_prior": int(sum(l == w for l, w in zip(moved.labels, wrong))),
+            "posterior_on_prior_emotion_before": float(post.posterior[rows, idx].mean()),
+            "posterior_on_prior_emotion_after": float(moved.posterior[rows, idx].mean())}
+
+
+def _summary_row(test: dict) -> dict:
+    """The headline numbers of one test block."""
+    row = {"pb_nearest_accuracy": test["pb_nearest_accuracy"]}
+    for key in ("centroid", "region", "baseline_distance_softmax"):
+        t = test[key]
+        row[key] = {k: t[k] for k in ("accuracy", "ece", "brier", "nll") if k in t}
+        if "temperature" in t:
+            row[key]["temperature"] = t["temperature"]
+    return row
+
+
+def _pooled(reports: list[dict], key: str) -> dict:
+    """Calibration of one posterior kind over several reports' test sets together."""
+    post = np.concatenate([np.asarray(r["test"][key]["posterior"]) for r in reports])
+    y = np.concatenate([[EMOTIONS.index(t) for t in r["truth"]] for r in reports])
+    return score_posteriors(post, y)
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    """python -m emosim.model.bayes_studies synthetic|bandai --out DIR [--cases ...] [--seeds ...] [--data DIR]."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="python -m emosim.model.bayes_studies", description=__doc__.splitlines()[0])
+    ap.add_argument("study", choices=("synthetic", "bandai"))
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--cases", default="walk,stand,upper", help="synthetic: walk, stand (Case 1), upper (Case 2)")
+    ap.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
+    ap.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
+    args = ap.parse_args(argv)
+    import torch
+
+    from emosim.plots import plot_pb_posterior, plot_posterior_stream, plot_reliability
+
+    torch.set_num_threads(max(1, args.threads))
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    out = args.out
+    summary: dict = {"study": args.study, "seeds": seeds}
+    if args.study == "synthetic":
+        for case in [c for c in args.cases.split(",") if c]:
+            reports = []
+            for seed in seeds:
+                rep, model = synthetic_study(case, seed, progress=True)
+                atomic_write_json(out / f"synthetic_{case}_s{seed}.json", rep)
+                reports.append(rep)
+                if seed == seeds[0]:
+                    names = model.emotion_names
+                    plot_pb_posterior(model, out / f"pb_posterior_{case}.png", np.asarray(rep["pb_recognised"]),
+                                      np.asarray(rep["test"]["centroid"]["posterior"]), truth=rep["truth"],
+                                      title=f"{case}: unseen takes in PB space, coloured by the posterior (seed {seed})")
+                    kept = rep.get("streams", {}).get("kept")
+                    if kept:
+                        t = np.arange(len(kept["posterior"])) / kept["fps"]
+                        plot_posterior_stream(t, np.asarray(kept["posterior"]), names, out / f"stream_{case}.png",
+                                              switch_s=kept["seam_frame"] / kept["fps"],
+                                              pb_confidence=np.asarray(kept["pb_confidence"]),
+                                              pb_labels=kept["pb_labels"],
+                                              title=f"{case}: {kept['first']} then {kept['second']} (seed {seed})")
+            pooled = {k: _pooled(reports, k) for k in ("centroid", "region", "baseline_distance_softmax")}
+            plot_reliability(pooled["centroid"]["bins"], out / f"reliability_{case}.png",
+                             title=f"{case}, unseen takes, seeds {args.seeds}",
+                             baseline=pooled["baseline_distance_softmax"]["bins"])
+            summary[case] = {"per_seed": [_summary_row(r["test"]) for r in reports],
+                             "pooled": {k: {m: v[m] for m in ("n", "accuracy", "ece", "brier", "nll")}
+                                        for k, v in pooled.items()},
+                             "pb_nearest_accuracy_mean": float(np.mean([r["test"]["pb_nearest_accuracy"] for r in reports])),
+                             "streams": [{k: r["streams"][k] for k in ("n_pairs", "map_within", "pb_nearest_within",
+                                                                         "map_settled_median_s",
+                                                                         "pb_nearest_settled_median_s")}
+                                         for r in reports if "streams" in r],
+                             "prior_check": [r["prior_check"] for r in reports]}
+    else:
+        if args.data is None:
+            ap.error("bandai needs --data (the folder of dataset-1_*.bvh files)")
+        for seed in seeds:
+            rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True)
+            tag = f"{'mirror_' if args.mirror else ''}s{seed}"
+            atomic_write_json(out / f"bandai_{tag}.json", rep)
+            summary[f"seed_{seed}"] = {k: rep[k] for k in ("n", "pb_nearest_accuracy", "centroid", "region", "kept",
+                                                           "baseline_distance_softmax", "pb_mode_kept")}
+            for k in ("centroid", "region", "kept", "baseline_distance_softmax"):
+                summary[f"seed_{seed}"][k] = {m: rep[k][m] for m in ("accuracy", "ece", "brier", "nll")}
+            plot_reliability(rep["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
+                             title=f"Bandai walks, leave one content out, seed {seed}",
+                             baseline=rep["baseline_distance_softmax"]["bins"])
+    name = args.study + ("_mirror" if args.study == "bandai" and args.mirror else "")
+    atomic_write_json(out / f"{name}.json", summary)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(_main())
