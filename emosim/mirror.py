@@ -89,6 +89,10 @@ def _policy(policy: str):
     raise ConfigError(f"unknown policy {policy!r}; expected one of {', '.join(POLICIES)} or a context table .json")
 
 
+def _fmt_pb(pb: np.ndarray, digits: int) -> str:
+    return ", ".join(f"{v:.{digits}f}" for v in pb)
+
+
 def _probs(p: np.ndarray, names) -> dict[str, float]:
     return {e: float(v) for e, v in zip(names, p)}
 
@@ -149,8 +153,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     seconds = config.seconds or float(np.clip(observed.duration_s, 2.0, 10.0))
     say(f"Eq. 2: {answer} for {seconds:.1f} s from state {format_distribution(state, names, top=3)}")
     response = generate(response_model, pb, seconds, out_fps=config.sim_fps, emotion=target)
-    response = response.replace(source=f"mirror {config.policy} of {Path(clip_path).name} "
-                                       f"pb=({pb[0]:.3f}, {pb[1] if pb.size > 1 else 0.0:.3f})")
+    response = response.replace(source=f"mirror {config.policy} of {Path(clip_path).name} pb=({_fmt_pb(pb, 3)})")
     response.save(out / "response.npz")
     again = emotion_posterior(response_model, [response])
 
@@ -172,7 +175,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     policy_name = config.policy if isinstance(policy, str) else Path(config.policy).stem
     cap_obs = f"observed {behaviour}\n" + format_distribution(perceived, names, top=3)
     cap_resp = (f"response ({policy_name}): {answer}\nstate {format_distribution(state, names, top=2)}\n"
-                f"PB ({pb[0]:.2f}, {pb[1] if pb.size > 1 else 0.0:.2f}) | {config.mode}")
+                f"PB ({_fmt_pb(pb, 2)}) | {config.mode}")
     cells = [[GridCell(ref_obs.model(), ref_obs.qpos, ref_obs.fps, label=cap_obs, skeleton=ref_obs.target_positions_m),
               GridCell(body, roll.qpos, roll.fps, label=cap_resp, skeleton=ref_resp.target_positions_m[:roll.n_frames])]]
     video = render_grid(out / "mirror.mp4", cells, cell_size=config.cell_size, out_fps=config.video_fps,

@@ -176,7 +176,7 @@ def plot_pb_posterior(model, path: str | os.PathLike, pb: np.ndarray, posterior:
     plt = _pyplot()
     names, cents = model.centroids()
     colour = {e: f"C{i}" for i, e in enumerate(names)}
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = plt.subplots(figsize=(6.2, 5))
     for n, c in zip(names, cents):
         ax.scatter(c[0], c[1], s=220, c=colour[n], edgecolors="k", lw=1.5, zorder=3, label=n)
     post = np.asarray(posterior)
@@ -185,10 +185,11 @@ def plot_pb_posterior(model, path: str | os.PathLike, pb: np.ndarray, posterior:
         edge = colour.get(truth[i], "k") if truth is not None else "k"
         ax.scatter(p[0], p[1], s=60, c=colour[names[k]], alpha=float(max(post[i, k], 0.15)),
                    edgecolors=edge, lw=1.5, zorder=4)
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1)
+    ax.set_xlim(-0.04, 1.04)  # trained PBs often sit at the edges of the unit square
+    ax.set_ylim(-0.04, 1.04)
+    ax.set_aspect("equal")
     ax.set_xlabel("PB 1")
     ax.set_ylabel("PB 2")
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     ax.set_title(title or "fill: MAP emotion (opacity = its probability), ring: truth", fontsize=8)
     _save_png(plt, fig, path)

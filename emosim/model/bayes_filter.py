@@ -50,6 +50,16 @@ __all__ = ["FilterConfig", "FilterStep", "BayesFilter", "transition_matrix", "fo
 class FilterConfig:
     """Settings of the streaming Bayes filter.
 
+    The defaults were picked on validation streams (Case 2, seed 0, every
+    ordered pair of take-2 clips stitched; the temperature fitted for each
+    setting): windows of 20 and 30 frames, 1, 3 and 10 emission frames,
+    rates 0.2-2 per second. The per-frame NLL was lowest at 30 frames, 1
+    emission frame and rate 1 (0.117 nats; 20 frames: 0.120; 10 emission
+    frames: 0.21), and every one of those settings at its fitted
+    temperature (20-40) settled on the new emotion within 1.5 s on all 20
+    pairs. At the batch temperature (1.3) single noisy frames flip the MAP
+    and 8 of 20 settled in time: the stream needs its own temperature.
+
     Attributes:
         switch_rate_hz: expected emotion switches per second (the chain's rate).
         window: frames of the sliding window (None: the recognition `stream_window`).

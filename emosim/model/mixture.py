@@ -18,8 +18,7 @@ midpoint the paper generates its "interval" emotions from, and other
 weights the points in between. The map is linear in PB space (the sigmoid
 output the network sees), not in rho, so it meets the paper's midpoints
 exactly. With 2 PB units and 5 emotions it is not one-to-one: different
-mixtures can share a PB (e.g. the mean of all five and some two-emotion
-blends), which is the most a 2-D code can hold.
+mixtures can share a PB, as 5 weights (4 free) meet a 2-D code.
 
 A response policy maps what is perceived in someone else to one's own state
 (`respond`): "mirror" (the same distribution), "contrast" (each perceived

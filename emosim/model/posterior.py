@@ -33,9 +33,9 @@ import numpy as np
 import torch
 
 from emosim.data.clip import Clip
-from emosim.errors import DataError, ModelError, ShapeError
+from emosim.errors import ConfigError, DataError, ModelError, ShapeError
 from emosim.model.context import as_distribution
-from emosim.model.likelihood import VAR_FLOOR, LikelihoodModel
+from emosim.model.likelihood import PB_MODES, VAR_FLOOR, LikelihoodModel
 from emosim.model.recognize import _chunks, _window
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.train import prepare_batch
@@ -262,8 +262,13 @@ def emotion_posterior(model: TrainedRNNPB, clips: Sequence[Clip],
     """
     lik = likelihood or likelihood_of(model)
     mode = pb_mode or lik.pb_mode
-    lik.replace(pb_mode=mode)  # validates the mode
-    names, pts = region_points(model) if mode == "region" else (model.centroids()[0], model.centroids()[1][:, None])
+    if mode not in PB_MODES:
+        raise ConfigError(f"unknown pb_mode {mode!r}; expected one of {', '.join(PB_MODES)}")
+    if mode == "region":
+        names, pts = region_points(model)
+    else:
+        names, cents = model.centroids()
+        pts = cents[:, None]
     E, K, P = pts.shape
     raw_all = sequence_log_likelihood(model, clips, pts.reshape(E * K, P), lik).reshape(len(clips), E, K)
     best = raw_all.argmax(2)
