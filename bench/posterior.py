@@ -8,7 +8,8 @@ frame and the real-time factor (stream seconds / wall seconds; the goal is
 `StreamingRecognizer` (one PB gradient step per frame over its 60-frame
 window), the baseline the filter replaces. The factors are ratios of time
 measured on the same load, so they mean something on a busy machine; the
-milliseconds alone do not.
+milliseconds alone do not. The factor by CPU time (this process's CPU
+seconds per frame) is what the filter costs when it has a core to itself.
 
     python bench/posterior.py [--threads N] [--repeats R]
 """
@@ -16,6 +17,7 @@ milliseconds alone do not.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -33,15 +35,16 @@ def _model():
     return train(clips, fast().with_(epochs=0), view="upper").model, clips
 
 
-def _per_frame(make, frames: np.ndarray, warm: int) -> float:
-    """Seconds per pushed frame after `warm` frames filled the window."""
+def _per_frame(make, frames: np.ndarray, warm: int) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of this process) per pushed frame after `warm` frames filled the window."""
     streamer = make()
     for f in frames[:warm]:
         streamer.push(f)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for f in frames[warm:]:
         streamer.push(f)
-    return (time.perf_counter() - t0) / max(1, len(frames) - warm)
+    n = max(1, len(frames) - warm)
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
 
 
 def main() -> None:
@@ -58,16 +61,18 @@ def main() -> None:
     fps = model.encoder.fps
     makers = {f"bayes filter, window {w}": (lambda w=w: BayesFilter(model, FilterConfig(window=w))) for w in (20, 30, 60)}
     makers["PB lag (StreamingRecognizer), window 60"] = lambda: StreamingRecognizer(model)
-    best = {k: float("inf") for k in makers}
+    best = {k: (float("inf"), float("inf")) for k in makers}
     for _ in range(args.repeats):
         for name, make in makers.items():
-            best[name] = min(best[name], _per_frame(make, frames, 60))
-    base = best["PB lag (StreamingRecognizer), window 60"]
+            wall, cpu = _per_frame(make, frames, 60)
+            best[name] = (min(best[name][0], wall), min(best[name][1], cpu))
+    base = best["PB lag (StreamingRecognizer), window 60"][0]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}; {len(frames)} frames at {fps:g} Hz, "
-          f"{len(model.emotion_names)} emotions")
-    for name, sec in best.items():
-        print(f"  {name:40s} {1000 * sec:7.3f} ms/frame  {1.0 / sec / fps:6.1f}x real time  "
-              f"x{base / sec:5.2f} the PB lag's speed")
+          f"{len(model.emotion_names)} emotions; load average {load:.1f} on {os.cpu_count()} cores")
+    for name, (wall, cpu) in best.items():
+        print(f"  {name:40s} {1000 * wall:7.3f} ms/frame  {1.0 / wall / fps:6.1f}x real time "
+              f"({1.0 / cpu / fps:6.1f}x by CPU time)  x{base / wall:5.2f} the PB lag's speed")
 
 
 if __name__ == "__main__":

@@ -37,4 +37,5 @@ def test_bandai_study_never_fits_on_the_held_out_content(bandai_dir):
     for f in rep["folds"]:
         assert all(f["held_out"] in path for path in f["files"])
         assert set(f["validation_accuracy"]) == {"centroid", "region"}
-    assert rep["mirror"] and 0.0 <= rep["kept"]["accuracy"] <= 1.0
+    assert rep["mirror"] and rep["kept"]["n"] == 15
+    assert rep["prior_check"]["n"] == 15 and rep["prior_check"]["max_abs_error"] < 1e-9

@@ -178,10 +178,7 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
                                                                    for m, p in raw_v.items()},
               "test": _scores(raw_t, rec_t.distances, yt, temps, tau, rec_t.labels, names),
               "truth": [c.emotion for c in te], "pb_nearest_labels": rec_t.labels, "pb_recognised": rec_t.pb.tolist()}
-    c = raw_t["centroid"]
-    tempered = dataclasses.replace(c, log_likelihood=c.raw_log_likelihood / temps["centroid"],
-                                   temperature=temps["centroid"]).with_prior(np.zeros(len(names)))
-    report["prior_check"] = prior_check(tempered, [names[(names.index(t) + 1) % len(names)] for t in report["truth"]])
+    report["prior_check"] = _prior_check_at(raw_t["centroid"], temps["centroid"], report["truth"])
     model.likelihood = model.likelihood.replace(temperature=temps["centroid"], n_validation=len(va))
     if streams:
         model = calibrate_stream(model, va)  # stitched validation takes; the report's streams are test takes
@@ -241,9 +238,11 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
         names = model.emotion_names
         rec = recognize(model, te)
         yt = np.array([names.index(c.emotion) for c in te])
+        raw_t = _posteriors(model, te)
         folds.append({"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
                       "validation_accuracy": val_acc, "pb_mode_kept": keep, "pb_nearest_labels": rec.labels,
-                      "test": _scores(_posteriors(model, te), rec.distances, yt, temps, tau, rec.labels, names),
+                      "test": _scores(raw_t, rec.distances, yt, temps, tau, rec.labels, names),
+                      "prior_check": _prior_check_at(raw_t[keep], temps[keep], [c.emotion for c in te]),
                       "y": yt.tolist()})
     return {**_pool_folds(folds, seed), "mirror": mirror}
 
@@ -259,7 +258,23 @@ def _pool_folds(folds: list[dict], seed: int) -> dict:
             "baseline_distance_softmax": score_posteriors(pooled("baseline_distance_softmax"), y),
             **{m: score_posteriors(pooled(m), y) for m in PB_MODES},
             "kept": score_posteriors(kept, y), "pb_mode_kept": [f["pb_mode_kept"] for f in folds],
-            "validation_accuracy": {m: float(np.mean([f["validation_accuracy"][m] for f in folds])) for m in PB_MODES}}
+            "validation_accuracy": {m: float(np.mean([f["validation_accuracy"][m] for f in folds])) for m in PB_MODES},
+            "prior_check": {"max_abs_error": max(f["prior_check"]["max_abs_error"] for f in folds),
+                            "max_log_odds_error": max(f["prior_check"]["max_log_odds_error"] for f in folds),
+                            "map_moved_to_prior": sum(f["prior_check"]["map_moved_to_prior"] for f in folds),
+                            "n": sum(f["prior_check"]["n"] for f in folds),
+                            "posterior_on_prior_emotion_before": float(np.mean(
+                                [f["prior_check"]["posterior_on_prior_emotion_before"] for f in folds])),
+                            "posterior_on_prior_emotion_after": float(np.mean(
+                                [f["prior_check"]["posterior_on_prior_emotion_after"] for f in folds]))}}
+
+
+def _prior_check_at(raw: EmotionPosterior, temperature: float, truth: Sequence[str]) -> dict:
+    """`prior_check` of untempered posteriors at a temperature, the prior on the emotion after each truth."""
+    names = list(raw.emotions)
+    tempered = dataclasses.replace(raw, log_likelihood=raw.raw_log_likelihood / temperature,
+                                   temperature=temperature).with_prior(np.zeros(len(names)))
+    return prior_check(tempered, [names[(names.index(t) + 1) % len(names)] for t in truth])
 
 
 def prior_check(post: EmotionPosterior, wrong: Sequence[str], mass: float = 0.9) -> dict:
@@ -376,7 +391,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
             tag = f"{'mirror_' if args.mirror else ''}s{seed}"
             atomic_write_json(out / f"bandai_{tag}.json", rep)
             summary[f"seed_{seed}"] = {k: rep[k] for k in ("n", "pb_nearest_accuracy", "centroid", "region", "kept",
-                                                           "baseline_distance_softmax", "pb_mode_kept")}
+                                                           "baseline_distance_softmax", "pb_mode_kept",
+                                                           "validation_accuracy", "prior_check")}
             for k in ("centroid", "region", "kept", "baseline_distance_softmax"):
                 summary[f"seed_{seed}"][k] = {m: rep[k][m] for m in ("accuracy", "ece", "brier", "nll")}
             plot_reliability(rep["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
