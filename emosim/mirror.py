@@ -126,6 +126,10 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
 
     say = stage if progress else (lambda _msg: None)
     policy = _policy(config.policy)
+    select_gl_backend()  # before mujoco loads: EGL, else OSMesa with a message
+    from emosim.sim import TrackConfig, model_and_spec, track
+
+    track_config = TrackConfig(mode=config.mode, stop_on_fall=False)  # a bad mode fails here, not after generating
     out = Path(out_dir)
     observed = load_clip(clip_path)
     if observed.view != "full":
@@ -163,11 +167,8 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     ref_obs = retarget(shown, config=rcfg)
     ref_resp = retarget(response, config=rcfg)
     ref_resp.save(out / "response_ref.npz")
-    select_gl_backend()
-    from emosim.sim import TrackConfig, model_and_spec, track
-
     body, spec = model_and_spec(ref_resp)
-    roll = track(ref_resp, TrackConfig(mode=config.mode, stop_on_fall=False), model=body, spec=spec)
+    roll = track(ref_resp, track_config, model=body, spec=spec)
     simulated = Clip(positions=roll.keypoints_world_m, fps=roll.fps, behaviour=answer, source="mirror simulated")
     felt = emotion_posterior(response_model, [simulated]) if simulated.n_frames >= 3 else None
 

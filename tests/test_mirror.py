@@ -19,6 +19,13 @@ from rnnpb_toy import toy_clip
 EMO = ("joy", "sadness", "fear")
 
 
+def test_a_bad_physics_mode_fails_before_any_work(tmp_path, capsys):
+    toy_clip("joy", "walk", seconds=1.0).save(tmp_path / "seen.npz")
+    assert main(["mirror", str(tmp_path / "seen.npz"), "--out", str(tmp_path / "o"), "--mode", "fly"]) == 2
+    assert "unknown tracking mode 'fly'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_config_and_behaviour_guess():
     assert DEFAULT_MODE == MirrorConfig().mode == "pd"
     with pytest.raises(ConfigError, match="behaviour='run'"):

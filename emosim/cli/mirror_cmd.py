@@ -20,8 +20,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", default="mirror",
                    help="mirror, contrast (the emotion whose trained PB is farthest) or a context table .json "
                         "whose labels are perceived emotions (e.g. emosim/model/contexts/respond.json)")
-    p.add_argument("--mode", default=DEFAULT_MODE, choices=("kinematic", "pd", "assist"),
-                   help=f"physics mode of the response (default {DEFAULT_MODE})")
+    p.add_argument("--mode", default=DEFAULT_MODE,
+                   help=f"physics mode of the response, one of emosim.sim.MODES (default {DEFAULT_MODE})")
     p.add_argument("--model", type=Path, default=None,
                    help="perceiving network checkpoint (default: the cached synthetic network of the clip's behaviour)")
     p.add_argument("--response-model", type=Path, default=None, help="answering network (default: --model)")
