@@ -130,3 +130,22 @@ def test_posterior_on_the_command_line(tmp_path, data_dir, capsys, monkeypatch):
     assert "mix_praised" in json.loads(capsys.readouterr().out)["written"][0]
     assert main(["generate", "--model", str(model), "--emotion", "happy:1", "--out", str(gen)]) == 2
     assert "unknown emotion 'happy'" in capsys.readouterr().err
+
+
+def test_a_checkpoint_from_before_the_posterior_still_recognises(tmp_path, data_dir, capsys, monkeypatch):
+    import dataclasses
+
+    from emosim.model.checkpoint import save_checkpoint
+    from emosim.model.config import fast
+    from emosim.model.train import train
+
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    clips = [toy_clip(e, "walk", take=0, seconds=0.7, fps=30.0) for e in ("joy", "sadness")]
+    model = dataclasses.replace(train(clips, fast().with_(hidden=6, epochs=1)).model, likelihood=None)
+    old = save_checkpoint(tmp_path / "old.pt", model)
+    assert main(["recognize", "--model", str(old), "--data", str(data_dir), "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["per_clip"] is None and rec["accuracy_map"] is None and "retrain" in rec["posterior_note"]
+    assert len(rec["results"]) == 6 and {r["recognised"] for r in rec["results"]} <= {"joy", "sadness"}
+    assert main(["recognize", "--model", str(old), "--data", str(data_dir), "--prior", "joy:0.5"]) == 2
+    assert "no likelihood model" in capsys.readouterr().err

@@ -202,9 +202,8 @@ def _calibrate(args: argparse.Namespace) -> int:
 def _recognize(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from emosim.model.calibration import calibration
     from emosim.model.checkpoint import load_checkpoint
-    from emosim.model.posterior import emotion_posterior
+    from emosim.model.posterior import likelihood_of
     from emosim.model.recognize import distance_table, recognize
 
     model, _ = load_checkpoint(args.model)
@@ -213,23 +212,26 @@ def _recognize(args: argparse.Namespace) -> int:
     files = _load_files(args.data, model.behaviour, view, subject, args.takes)
     clips = [c for _, c in files]
     prior = _distribution(args, model.emotion_names, args.prior)  # bad input fails before the long part
+    posterior_asked = prior is not None or args.pb_mode is not None or args.plots is not None
+    if posterior_asked:
+        likelihood_of(model)  # says how to fix a checkpoint without one
     rec = recognize(model, clips, progress=True)
     truth = [c.emotion for c in clips]
     names, table = distance_table(model, rec, truth)
-    post = emotion_posterior(model, clips, prior, pb_mode=args.pb_mode)
-    known = [t in post.emotions for t in truth]  # a clip of an emotion the model lacks cannot be scored
-    cal = calibration(post.posterior[known], post.truth_index([t for t, k in zip(truth, known) if k]))
-    out = {"model": str(args.model), "clips": len(clips), "accuracy": rec.accuracy(truth),
-           "accuracy_map": cal.accuracy, "ece": cal.ece, "brier": cal.brier, "nll": cal.nll,
-           "emotions": names, "prior": {e: float(p) for e, p in zip(names, np.exp(post.log_prior[0]))},
-           **_likelihood_summary(model), "pb_mode": post.pb_mode, "reliability": list(cal.bins),
+    out = {"model": str(args.model), "clips": len(clips), "accuracy": rec.accuracy(truth), "emotions": names,
            "distance_table": {"rows_train": names, "cols_recognised": names,
                               "values": [[None if np.isnan(v) else float(v) for v in row] for row in table]},
            "iterations": rec.iterations.tolist(), "iterations_mean": float(rec.iterations.mean()),
            "converged": rec.converged.tolist(),
            "results": [{"clip": c.name, "truth": c.emotion, "recognised": l, "confidence": float(k),
-                        "pb": p.tolist()} for c, l, k, p in zip(clips, rec.labels, rec.confidence, rec.pb)],
-           "per_clip": [{"file": f, "truth": c.emotion, **post.row(i)} for i, (f, c) in enumerate(files)]}
+                        "pb": p.tolist()} for c, l, k, p in zip(clips, rec.labels, rec.confidence, rec.pb)]}
+    if model.likelihood is None:  # a checkpoint from before Eq. 1: the PB reading only
+        out.update({k: None for k in ("accuracy_map", "ece", "brier", "nll", "per_clip")},
+                   posterior_note="this checkpoint has no likelihood model; retrain it for the posterior")
+        post = cal = None
+    else:
+        post, cal, block = _posterior_report(model, files, prior, args.pb_mode)
+        out.update(block)
     if args.stream:
         out.update(_stream(model, clips, prior, args.switch_rate))
     if args.plots is not None:
@@ -240,14 +242,36 @@ def _recognize(args: argparse.Namespace) -> int:
         out["plots"] = [str(args.plots / "reliability.png"), str(args.plots / "pb_posterior.png")]
     if args.json:
         print(json.dumps(out, indent=2))
-    else:
-        print(f"accuracy {out['accuracy']:.3f} (PB nearest), {out['accuracy_map']:.3f} (posterior MAP) over "
-              f"{len(clips)} clips, mean iterations {out['iterations_mean']:.0f}; ECE {cal.ece:.3f}, "
-              f"Brier {cal.brier:.3f}, NLL {cal.nll:.3f}, temperature {post.temperature:.4g}")
-        print("train\\rec " + " ".join(f"{n:>8}" for n in names))
-        for n, row in zip(names, table):
-            print(f"{n:>9} " + " ".join(f"{v:8.4f}" for v in row))
+        return 0
+    line = f"accuracy {out['accuracy']:.3f} (PB nearest)"
+    if cal is not None:
+        line += (f", {cal.accuracy:.3f} (posterior MAP); ECE {cal.ece:.3f}, Brier {cal.brier:.3f}, NLL {cal.nll:.3f}, "
+                 f"temperature {post.temperature:.4g}")
+    print(f"{line}; {len(clips)} clips, mean iterations {out['iterations_mean']:.0f}")
+    print("train\\rec " + " ".join(f"{n:>8}" for n in names))
+    for n, row in zip(names, table):
+        print(f"{n:>9} " + " ".join(f"{v:8.4f}" for v in row))
     return 0
+
+
+def _posterior_report(model, files, prior, pb_mode):
+    """Eq. 1 for the clips: (EmotionPosterior, Calibration, the JSON fields)."""
+    import numpy as np
+
+    from emosim.model.calibration import calibration
+    from emosim.model.posterior import emotion_posterior
+
+    clips = [c for _, c in files]
+    truth = [c.emotion for c in clips]
+    post = emotion_posterior(model, clips, prior, pb_mode=pb_mode)
+    known = [t in post.emotions for t in truth]  # a clip of an emotion the model lacks cannot be scored
+    cal = calibration(post.posterior[known], post.truth_index([t for t, k in zip(truth, known) if k]))
+    names = list(post.emotions)
+    block = {"accuracy_map": cal.accuracy, "ece": cal.ece, "brier": cal.brier, "nll": cal.nll,
+             "prior": {e: float(p) for e, p in zip(names, np.exp(post.log_prior[0]))},
+             **_likelihood_summary(model), "pb_mode": post.pb_mode, "reliability": list(cal.bins),
+             "per_clip": [{"file": f, "truth": c.emotion, **post.row(i)} for i, (f, c) in enumerate(files)]}
+    return post, cal, block
 
 
 def _stream(model, clips, prior, switch_rate: float) -> dict:
@@ -260,15 +284,17 @@ def _stream(model, clips, prior, switch_rate: float) -> dict:
     stream = []
     for c in clips:
         steps = StreamingRecognizer(model).run(c)
-        filt = BayesFilter(model, FilterConfig(switch_rate_hz=switch_rate), prior=prior).run(c)
-        stream.append({"clip": c.name, "truth": c.emotion, "final": steps[-1].emotion,
-                       "final_confidence": steps[-1].confidence,
-                       "pb_trajectory": [s.pb.round(5).tolist() for s in steps],
-                       "final_map": filt[-1].emotion,
-                       "final_posterior": {e: float(p) for e, p in zip(model.emotion_names, filt[-1].posterior)},
-                       "map_trajectory": [s.emotion for s in filt]})
-    return {"stream": stream, "stream_accuracy": float(np.mean([s["final"] == s["truth"] for s in stream])),
-            "stream_accuracy_map": float(np.mean([s["final_map"] == s["truth"] for s in stream]))}
+        row = {"clip": c.name, "truth": c.emotion, "final": steps[-1].emotion, "final_confidence": steps[-1].confidence,
+               "pb_trajectory": [s.pb.round(5).tolist() for s in steps]}
+        if model.likelihood is not None:
+            filt = BayesFilter(model, FilterConfig(switch_rate_hz=switch_rate), prior=prior).run(c)
+            row.update(final_map=filt[-1].emotion, map_trajectory=[s.emotion for s in filt],
+                       final_posterior={e: float(p) for e, p in zip(model.emotion_names, filt[-1].posterior)})
+        stream.append(row)
+    out = {"stream": stream, "stream_accuracy": float(np.mean([s["final"] == s["truth"] for s in stream]))}
+    if model.likelihood is not None:
+        out["stream_accuracy_map"] = float(np.mean([s["final_map"] == s["truth"] for s in stream]))
+    return out
 
 
 def _generate(args: argparse.Namespace) -> int:
