@@ -77,9 +77,10 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
     """Every ordered pair (A, B) of `clips` (one per emotion) stitched, through both streaming readings.
 
     Per pair: switch latencies of the filter's MAP and of the PB-nearest
-    label (`switch_latency`), the fraction of frames each gets right on A
-    after `warmup_s` and on B after `SWITCH_WITHIN_S`, and the filter's mean
-    per-frame NLL of the true label. The pair `keep` also keeps its
+    label (`switch_latency`; "within": settled on B, for good, within
+    `SWITCH_WITHIN_S`; "reached_within": B's first frame as MAP within it),
+    the fraction of frames each gets right on A after `warmup_s` and on B
+    after `SWITCH_WITHIN_S`, and the filter's mean per-frame NLL of the true label. The pair `keep` also keeps its
     per-frame trajectories (for the figure).
     """
     out, fps = [], model.encoder.fps
@@ -103,8 +104,9 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
                "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])),
                "filter_nll_per_frame": float(-np.mean(np.log(np.maximum(post[np.arange(len(y)), y], 1e-12))))}
         for k in ("map", "pb_nearest"):
-            s = row[k]["settled_s"]
-            row[k]["within"] = bool(s is not None and s <= SWITCH_WITHIN_S)
+            s, r = row[k]["settled_s"], row[k]["reached_s"]
+            row[k]["within"] = bool(s is not None and s <= SWITCH_WITHIN_S)  # switched and stayed
+            row[k]["reached_within"] = bool(r is not None and r <= SWITCH_WITHIN_S)  # switched, maybe not for good
         out.append(row)
         if keep == (a, b):
             kept = {"first": a, "second": b, "fps": fps, "seam_frame": seam, "posterior": post.tolist(),
@@ -115,6 +117,10 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
             "pairs": out, "n_pairs": len(out),
             "map_within": int(sum(r["map"]["within"] for r in out)),
             "pb_nearest_within": int(sum(r["pb_nearest"]["within"] for r in out)),
+            "map_reached_within": int(sum(r["map"]["reached_within"] for r in out)),
+            "pb_nearest_reached_within": int(sum(r["pb_nearest"]["reached_within"] for r in out)),
+            "map_right_on_second": float(np.mean([r["map_right_on_second"] for r in out])),
+            "pb_right_on_second": float(np.mean([r["pb_right_on_second"] for r in out])),
             "map_settled_median_s": float(np.median(settled("map"))) if settled("map") else None,
             "pb_nearest_settled_median_s": float(np.median(settled("pb_nearest"))) if settled("pb_nearest") else None,
             "kept": kept}
@@ -379,6 +385,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
                                         for k, v in pooled.items()},
                              "pb_nearest_accuracy_mean": float(np.mean([r["test"]["pb_nearest_accuracy"] for r in reports])),
                              "streams": [{k: r["streams"][k] for k in ("n_pairs", "map_within", "pb_nearest_within",
+                                                                         "map_reached_within",
+                                                                         "pb_nearest_reached_within",
                                                                          "map_settled_median_s",
                                                                          "pb_nearest_settled_median_s")}
                                          for r in reports if "streams" in r],
