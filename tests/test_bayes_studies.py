@@ -36,6 +36,14 @@ def test_bandai_study_never_fits_on_the_held_out_content(bandai_dir):
     assert [f["held_out"] for f in rep["folds"]] == ["walk", "walk-left", "walk-right"] and rep["n"] == 15
     for f in rep["folds"]:
         assert all(f["held_out"] in path for path in f["files"])
-        assert set(f["validation_accuracy"]) == {"centroid", "region"}
-    assert rep["mirror"] and rep["kept"]["n"] == 15
-    assert rep["prior_check"]["n"] == 15 and rep["prior_check"]["max_abs_error"] < 1e-9
+        assert set(f["nested"]["validation_accuracy"]) == {"centroid", "region"}
+    for how in ("nested", "cross_fitted"):
+        assert rep[how]["kept"]["n"] == 15
+        assert rep[how]["prior_check"]["n"] == 15 and rep[how]["prior_check"]["max_abs_error"] < 1e-9
+    # cross-fitting fold 0 reads only folds 1 and 2: its temperature is theirs alone
+    from emosim.model.posterior import fit_temperature
+
+    others = rep["folds"][1:]
+    t = fit_temperature(np.concatenate([f["raw_log_likelihood"]["centroid"] for f in others]),
+                        np.concatenate([f["y"] for f in others]))
+    assert rep["cross_fitted"]["temperature"][0]["centroid"] == pytest.approx(t)

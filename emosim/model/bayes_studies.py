@@ -8,8 +8,9 @@
 * `bandai_study`: leave one content out over the Bandai walks (each
   content's walk of an emotion is that emotion's one take there); the
   temperature, the baseline's scale and the `pb_mode` of each outer fold
-  come from an inner leave-one-content-out over its training contents, so
-  no number is fitted on a test take.
+  come from an inner leave-one-content-out over its training contents
+  (nested), or from the other outer folds' held-out predictions
+  (cross-fitted); neither scores a test take to fit them.
 * `stream_report` (part of `synthetic_study`): every ordered pair of
   emotions stitched into one stream (`stitch`: one unseen take of A, then
   one of B), run through the Bayes filter (its temperature fitted on
@@ -195,8 +196,19 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
 
 
 def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | None = None,
-                 contents: Sequence[str] | None = None, mirror: bool = False, progress: bool = False) -> dict:
-    """Nested leave-one-content-out Eq. 1 on the Bandai walks (see the module docstring).
+                 contents: Sequence[str] | None = None, mirror: bool = False, nested: bool = True,
+                 progress: bool = False) -> dict:
+    """Leave-one-content-out Eq. 1 on the Bandai walks, the temperatures fitted two ways (see below).
+
+    * nested (`nested=True`; the report's "nested"): each outer fold's
+      temperature, baseline scale and pb_mode come from an inner
+      leave-one-content-out over its own training contents. Strict, but the
+      inner networks learn from one content fewer than the outer one, so
+      their temperature does not fit it.
+    * cross-fitted (always; "cross_fitted"): fold h's temperature, scale and
+      pb_mode come from the held-out predictions of the other folds'
+      networks, which learn from as many contents as fold h's. No test take
+      of fold h is scored to fit them, but those networks did learn from it.
 
     `mirror`: every network also learns the left-right mirror image of each
     of its training walks (`Clip.mirrored`, same emotion and PB): with one
@@ -217,6 +229,7 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
     if not clips:
         raise DataError(f"{folder}: no Bandai walk files dataset-1_{{{','.join(contents)}}}_*.bvh")
     preset = (preset or get_preset("fast")).with_(seed=seed)
+
     def fit(held: set[str]) -> TrainedRNNPB:
         tr = [c for (k, _), c in clips.items() if k not in held]
         return train(tr + ([c.mirrored() for c in tr] if mirror else []), preset, progress=progress).model
@@ -224,55 +237,102 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
     folds = []
     for held in contents:
         te = [c for (k, _), c in clips.items() if k == held]
-        # inner folds: validation predictions of models that never saw `held`
-        val_raw: dict[str, list[np.ndarray]] = {m: [] for m in PB_MODES}
-        val_d, val_y = [], []
-        for inner in (c for c in contents if c != held):
-            m_in = fit({held, inner})
-            va = [c for (k, _), c in clips.items() if k == inner]
-            names = m_in.emotion_names
-            for mode, p in _posteriors(m_in, va).items():
-                val_raw[mode].append(p.raw_log_likelihood)
-            val_d.append(recognize(m_in, va).distances)
-            val_y += [names.index(c.emotion) for c in va]
-        yv = np.array(val_y)
-        temps = {m: fit_temperature(np.concatenate(v), yv) for m, v in val_raw.items()}
-        val_acc = {m: float(np.mean(np.concatenate(v).argmax(1) == yv)) for m, v in val_raw.items()}
-        keep = max(PB_MODES, key=lambda m: (val_acc[m], m == "centroid"))  # ties: the simpler one
-        tau = fit_distance_scale(np.concatenate(val_d), yv)
         model = fit({held})
         names = model.emotion_names
         rec = recognize(model, te)
-        yt = np.array([names.index(c.emotion) for c in te])
         raw_t = _posteriors(model, te)
-        folds.append({"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
-                      "validation_accuracy": val_acc, "pb_mode_kept": keep, "pb_nearest_labels": rec.labels,
-                      "test": _scores(raw_t, rec.distances, yt, temps, tau, rec.labels, names),
-                      "prior_check": _prior_check_at(raw_t[keep], temps[keep], [c.emotion for c in te]),
-                      "y": yt.tolist()})
-    return {**_pool_folds(folds, seed), "mirror": mirror}
-
-
-def _pool_folds(folds: list[dict], seed: int) -> dict:
-    """Scores over all held-out takes of the folds together (each fold with its own fitted temperature)."""
-    y = np.concatenate([f["y"] for f in folds])
-    pooled = lambda key: np.concatenate([np.asarray(f["test"][key]["posterior"]) for f in folds])  # noqa: E731
-    kept = np.concatenate([np.asarray(f["test"][f["pb_mode_kept"]]["posterior"]) for f in folds])
-    return {"seed": seed, "folds": folds, "n": int(len(y)),
+        fold = {"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
+                "pb_nearest_labels": rec.labels, "y": [names.index(c.emotion) for c in te],
+                "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
+                "distances": rec.distances.tolist()}
+        if nested:
+            fold["nested"] = _inner_fit(fit, clips, contents, held)
+            t = fold["nested"]
+            fold["nested"]["test"] = _scores(raw_t, rec.distances, np.array(fold["y"]), t["temperature"], t["tau"],
+                                             rec.labels, names)
+        folds.append(fold)
+    return {"seed": seed, "mirror": mirror, "n": int(sum(len(f["y"]) for f in folds)),
             "pb_nearest_accuracy": float(np.mean([l == t for f in folds
                                                   for l, t in zip(f["pb_nearest_labels"], f["truth"])])),
-            "baseline_distance_softmax": score_posteriors(pooled("baseline_distance_softmax"), y),
-            **{m: score_posteriors(pooled(m), y) for m in PB_MODES},
-            "kept": score_posteriors(kept, y), "pb_mode_kept": [f["pb_mode_kept"] for f in folds],
-            "validation_accuracy": {m: float(np.mean([f["validation_accuracy"][m] for f in folds])) for m in PB_MODES},
-            "prior_check": {"max_abs_error": max(f["prior_check"]["max_abs_error"] for f in folds),
-                            "max_log_odds_error": max(f["prior_check"]["max_log_odds_error"] for f in folds),
-                            "map_moved_to_prior": sum(f["prior_check"]["map_moved_to_prior"] for f in folds),
-                            "n": sum(f["prior_check"]["n"] for f in folds),
-                            "posterior_on_prior_emotion_before": float(np.mean(
-                                [f["prior_check"]["posterior_on_prior_emotion_before"] for f in folds])),
-                            "posterior_on_prior_emotion_after": float(np.mean(
-                                [f["prior_check"]["posterior_on_prior_emotion_after"] for f in folds]))}}
+            "nested": _pool_nested(folds) if nested else None, "cross_fitted": _cross_fit(folds), "folds": folds}
+
+
+def _inner_fit(fit, clips: dict, contents: Sequence[str], held: str) -> dict:
+    """Temperatures, the baseline's scale and the pb_mode from an inner leave-one-content-out without `held`."""
+    val_raw: dict[str, list[np.ndarray]] = {m: [] for m in PB_MODES}
+    val_d, val_y = [], []
+    for inner in (c for c in contents if c != held):
+        m_in = fit({held, inner})
+        va = [c for (k, _), c in clips.items() if k == inner]
+        for mode, p in _posteriors(m_in, va).items():
+            val_raw[mode].append(p.raw_log_likelihood)
+        val_d.append(recognize(m_in, va).distances)
+        val_y += [m_in.emotion_names.index(c.emotion) for c in va]
+    yv = np.array(val_y)
+    acc = {m: float(np.mean(np.concatenate(v).argmax(1) == yv)) for m, v in val_raw.items()}
+    return {"temperature": {m: fit_temperature(np.concatenate(v), yv) for m, v in val_raw.items()},
+            "tau": fit_distance_scale(np.concatenate(val_d), yv), "validation_accuracy": acc,
+            "pb_mode_kept": max(PB_MODES, key=lambda m: (acc[m], m == "centroid"))}  # ties: the simpler one
+
+
+def _pool_nested(folds: list[dict]) -> dict:
+    """Scores over all held-out takes of the folds together, each fold at its inner-fitted values."""
+    y = np.concatenate([f["y"] for f in folds])
+    pooled = lambda key: np.concatenate([np.asarray(f["nested"]["test"][key]["posterior"]) for f in folds])  # noqa: E731
+    kept = np.concatenate([np.asarray(f["nested"]["test"][f["nested"]["pb_mode_kept"]]["posterior"]) for f in folds])
+    checks = [_prior_check_raw(f, f["nested"]["pb_mode_kept"], f["nested"]["temperature"][f["nested"]["pb_mode_kept"]])
+              for f in folds]
+    return {"baseline_distance_softmax": score_posteriors(pooled("baseline_distance_softmax"), y),
+            **{m: score_posteriors(pooled(m), y) for m in PB_MODES}, "kept": score_posteriors(kept, y),
+            "pb_mode_kept": [f["nested"]["pb_mode_kept"] for f in folds],
+            "validation_accuracy": {m: float(np.mean([f["nested"]["validation_accuracy"][m] for f in folds]))
+                                    for m in PB_MODES},
+            "prior_check": _pool_checks(checks)}
+
+
+def _cross_fit(folds: list[dict]) -> dict:
+    """Each fold's temperature, scale and pb_mode fitted on the other folds' held-out predictions."""
+    posts: dict[str, list[np.ndarray]] = {m: [] for m in (*PB_MODES, "baseline_distance_softmax", "kept")}
+    temps, kept, checks = [], [], []
+    for h, f in enumerate(folds):
+        others = [g for k, g in enumerate(folds) if k != h]
+        yo = np.concatenate([g["y"] for g in others])
+        t = {m: fit_temperature(np.concatenate([g["raw_log_likelihood"][m] for g in others]), yo) for m in PB_MODES}
+        acc = {m: float(np.mean(np.concatenate([g["raw_log_likelihood"][m] for g in others]).argmax(1) == yo))
+               for m in PB_MODES}
+        keep = max(PB_MODES, key=lambda m: (acc[m], m == "centroid"))
+        tau = fit_distance_scale(np.concatenate([g["distances"] for g in others]), yo)
+        for m in PB_MODES:
+            posts[m].append(bayes(np.asarray(f["raw_log_likelihood"][m]) / t[m], np.zeros(len(EMOTIONS))))
+        posts["kept"].append(posts[keep][-1])
+        posts["baseline_distance_softmax"].append(distance_softmax(np.asarray(f["distances"]), tau))
+        temps.append({**t, "tau": tau})
+        kept.append(keep)
+        checks.append(_prior_check_raw(f, keep, t[keep]))
+    y = np.concatenate([f["y"] for f in folds])
+    return {**{k: {**score_posteriors(np.concatenate(v), y), "labels": [EMOTIONS[i] for i in np.concatenate(v).argmax(1)]}
+               for k, v in posts.items()},
+            "temperature": temps, "pb_mode_kept": kept, "prior_check": _pool_checks(checks)}
+
+
+def _prior_check_raw(fold: dict, mode: str, temperature: float) -> dict:
+    """`prior_check` of a fold's stored raw log-likelihoods in one pb_mode at a temperature."""
+    raw = np.asarray(fold["raw_log_likelihood"][mode])
+    post = EmotionPosterior(emotions=tuple(EMOTIONS), log_likelihood=raw, raw_log_likelihood=raw,
+                            log_prior=np.zeros_like(raw), posterior=bayes(raw, np.zeros(raw.shape[1])),
+                            pb=np.zeros(raw.shape + (0,)), temperature=1.0, pb_mode=mode)
+    return _prior_check_at(post, temperature, fold["truth"])
+
+
+def _pool_checks(checks: list[dict]) -> dict:
+    """Prior checks of several folds as one."""
+    n = sum(c["n"] for c in checks)
+    mean = lambda k: float(sum(c[k] * c["n"] for c in checks) / n)  # noqa: E731
+    return {"mass": checks[0]["mass"], "n": n, "max_abs_error": max(c["max_abs_error"] for c in checks),
+            "max_log_odds_error": max(c["max_log_odds_error"] for c in checks),
+            "map_moved_to_prior": sum(c["map_moved_to_prior"] for c in checks),
+            "posterior_on_prior_emotion_before": mean("posterior_on_prior_emotion_before"),
+            "posterior_on_prior_emotion_after": mean("posterior_on_prior_emotion_after")}
 
 
 def _prior_check_at(raw: EmotionPosterior, temperature: float, truth: Sequence[str]) -> dict:
@@ -347,6 +407,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
+    ap.add_argument("--no-nested", action="store_true",
+                    help="bandai: skip the inner folds (4 networks a seed instead of 16); cross-fitted figures only")
     args = ap.parse_args(argv)
     import torch
 
@@ -395,17 +457,21 @@ def _main(argv: Sequence[str] | None = None) -> int:
         if args.data is None:
             ap.error("bandai needs --data (the folder of dataset-1_*.bvh files)")
         for seed in seeds:
-            rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True)
+            rep = bandai_study(args.data, seed, mirror=args.mirror, nested=not args.no_nested, progress=True)
             tag = f"{'mirror_' if args.mirror else ''}s{seed}"
             atomic_write_json(out / f"bandai_{tag}.json", rep)
-            summary[f"seed_{seed}"] = {k: rep[k] for k in ("n", "pb_nearest_accuracy", "centroid", "region", "kept",
-                                                           "baseline_distance_softmax", "pb_mode_kept",
-                                                           "validation_accuracy", "prior_check")}
-            for k in ("centroid", "region", "kept", "baseline_distance_softmax"):
-                summary[f"seed_{seed}"][k] = {m: rep[k][m] for m in ("accuracy", "ece", "brier", "nll")}
-            plot_reliability(rep["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
+            row = {"n": rep["n"], "pb_nearest_accuracy": rep["pb_nearest_accuracy"]}
+            for how in ("nested", "cross_fitted"):
+                if rep[how] is None:
+                    continue
+                row[how] = {k: {m: rep[how][k][m] for m in ("accuracy", "ece", "brier", "nll", "mean_confidence")}
+                            for k in ("centroid", "region", "kept", "baseline_distance_softmax")}
+                row[how].update(pb_mode_kept=rep[how]["pb_mode_kept"], prior_check=rep[how]["prior_check"])
+            summary[f"seed_{seed}"] = row
+            best = rep["nested"] or rep["cross_fitted"]
+            plot_reliability(best["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
                              title=f"Bandai walks, leave one content out, seed {seed}",
-                             baseline=rep["baseline_distance_softmax"]["bins"])
+                             baseline=best["baseline_distance_softmax"]["bins"])
     name = args.study + ("_mirror" if args.study == "bandai" and args.mirror else "")
     atomic_write_json(out / f"{name}.json", summary)
     print(json.dumps(summary, indent=2))
