@@ -21,10 +21,13 @@ from emosim.data.clip import Clip
 from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json
 
-__all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "guess_behaviour"]
+__all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "guess_behaviour"]
 
 #: Physics mode of the response (`emosim.sim.TrackConfig.mode`).
 DEFAULT_MODE = "pd"
+
+#: How a state distribution becomes the answer's PB (`MirrorConfig.state_pb`).
+STATE_PBS: tuple[str, ...] = ("mean", "map", "sample")
 
 #: Below this mean root speed a clip counts as standing.
 WALK_SPEED_MPS = 0.3
@@ -46,6 +49,13 @@ class MirrorConfig:
         cell_size: (width, height) of each half of the video.
         video_fps: video frame rate.
         fast_retarget: few retargeting iterations (tests, previews).
+        state_pb: how the state becomes one PB: "mean" (the barycentre of the
+            emotions' centroids, `mixture_pb`: the answer blends as the state
+            does), "map" (the most probable emotion's centroid) or "sample"
+            (an emotion drawn from the state with `seed`: one draw of the
+            mixture P(A) = sum_s P(A|s) P(s)). The target is that emotion
+            for "sample", the most probable one otherwise.
+        seed: the draw of "sample".
     """
 
     policy: str = "mirror"
@@ -58,8 +68,12 @@ class MirrorConfig:
     cell_size: tuple[int, int] = (400, 300)
     video_fps: float = 30.0
     fast_retarget: bool = False
+    state_pb: str = "mean"
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        if self.state_pb not in STATE_PBS:
+            raise ConfigError(f"unknown state_pb {self.state_pb!r}; expected one of {', '.join(STATE_PBS)}")
         for name in ("behaviour", "response_behaviour"):
             if getattr(self, name) not in (None, "stand", "walk"):
                 raise ConfigError(f"{name}={getattr(self, name)!r}: expected stand or walk")
@@ -97,6 +111,18 @@ def _probs(p: np.ndarray, names) -> dict[str, float]:
     return {e: float(v) for e, v in zip(names, p)}
 
 
+def _state_pb(model, state: np.ndarray, config: MirrorConfig) -> tuple[np.ndarray, str]:
+    """(PB (P,), target emotion) of a state distribution over `model.emotion_names` (`MirrorConfig.state_pb`)."""
+    from emosim.model.mixture import mixture_pb
+
+    names, cents = model.centroids()
+    if config.state_pb == "sample":
+        k = int(np.random.default_rng(config.seed).choice(len(names), p=state))
+        return cents[k], names[k]
+    k = int(np.argmax(state))
+    return (mixture_pb(model, state) if config.state_pb == "mean" else cents[k]), names[k]
+
+
 def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config: MirrorConfig = MirrorConfig(),
                model=None, response_model=None, progress: bool = True) -> dict[str, Any]:
     """Run the loop on one observed clip; write mirror.mp4, mirror.json and the response clip to out_dir.
@@ -119,7 +145,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     from emosim.model.cached import synthetic_model
     from emosim.model.context import as_distribution, format_distribution
     from emosim.model.generate import generate
-    from emosim.model.mixture import mixture_pb, respond
+    from emosim.model.mixture import respond
     from emosim.model.posterior import emotion_posterior
     from emosim.progress import stage
     from emosim.render import GridCell, render_grid, select_gl_backend
@@ -151,8 +177,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     seen = emotion_posterior(model, [observed], prior)
     perceived = seen.posterior[0]
     state = respond(response_model, perceived, policy)
-    target = names[int(np.argmax(state))]
-    pb = mixture_pb(response_model, state)
+    pb, target = _state_pb(response_model, state, config)
 
     seconds = config.seconds or float(np.clip(observed.duration_s, 2.0, 10.0))
     say(f"Eq. 2: {answer} for {seconds:.1f} s from state {format_distribution(state, names, top=3)}")
@@ -192,7 +217,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
         "temperature": seen.temperature, "pb_mode": seen.pb_mode,
         "policy": config.policy,
         "state": _probs(state, names),
-        "target": target,
+        "target": target, "state_pb": config.state_pb,
         "response": {"behaviour": answer, "seconds": seconds, "pb": pb.tolist(), "clip": str(out / "response.npz"),
                      "recognised": again.labels[0], "posterior": _probs(again.posterior[0], names),
                      "matches_target": again.labels[0] == target},

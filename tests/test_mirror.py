@@ -26,12 +26,31 @@ def test_a_bad_physics_mode_fails_before_any_work(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_state_becomes_the_answers_pb_three_ways():
+    from emosim.mirror import _state_pb
+
+    clips = [toy_clip(e, "walk", take=0, seconds=0.5, fps=30.0) for e in EMO]
+    model = train(clips, fast().with_(hidden=6, epochs=1)).model
+    names, cents = model.centroids()
+    state = np.array([0.2, 0.5, 0.3])
+    pb, target = _state_pb(model, state, MirrorConfig(state_pb="mean"))
+    assert np.allclose(pb, state @ cents) and target == names[1]
+    pb, target = _state_pb(model, state, MirrorConfig(state_pb="map"))
+    assert np.allclose(pb, cents[1]) and target == names[1]
+    draws = [_state_pb(model, state, MirrorConfig(state_pb="sample", seed=k))[1] for k in range(200)]
+    assert abs(draws.count(names[1]) / 200 - 0.5) < 0.1 and set(draws) == set(names)
+    pb, target = _state_pb(model, state, MirrorConfig(state_pb="sample", seed=3))
+    assert np.allclose(pb, cents[names.index(target)])
+
+
 def test_config_and_behaviour_guess():
     assert DEFAULT_MODE == MirrorConfig().mode == "pd"
     with pytest.raises(ConfigError, match="behaviour='run'"):
         MirrorConfig(behaviour="run")
     with pytest.raises(ConfigError, match="seconds"):
         MirrorConfig(seconds=0)
+    with pytest.raises(ConfigError, match="state_pb 'median'"):
+        MirrorConfig(state_pb="median")
     walk = toy_clip("joy", "walk", seconds=1.0)
     assert guess_behaviour(walk) == "walk"
     assert guess_behaviour(walk.replace(behaviour=None)) == "walk"  # 1.4 m/s

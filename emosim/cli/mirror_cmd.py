@@ -11,7 +11,7 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the mirror command."""
-    from emosim.mirror import DEFAULT_MODE
+    from emosim.mirror import DEFAULT_MODE, STATE_PBS
 
     p = sub.add_parser("mirror", help="the perception-action loop: recognise a clip's emotion posterior, "
                                       "answer with a regulated stand or walk in physics, render both")
@@ -31,6 +31,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the humanoid's behaviour (default: the observed one)")
     p.add_argument("--seconds", type=float, default=None, help="response length (default: the clip's, 2-10 s)")
     p.add_argument("--prior", default=None, metavar="DIST", help="prior of the observed emotion, e.g. joy:0.4")
+    p.add_argument("--state-pb", default="mean", choices=STATE_PBS,
+                   help="the answer's PB: mean (barycentre of the state, a blend), map (the most probable "
+                        "emotion's PB) or sample (an emotion drawn from the state, --seed)")
+    p.add_argument("--seed", type=int, default=0, help="the draw of --state-pb sample")
     p.add_argument("--size", default="400x300", help="WIDTHxHEIGHT of each half of the video (default 400x300)")
     p.add_argument("--fast-retarget", action="store_true", help="few retargeting iterations (previews)")
     p.set_defaults(func=_mirror)
@@ -43,7 +47,8 @@ def _mirror(args: argparse.Namespace) -> int:
 
     config = MirrorConfig(policy=args.policy, mode=args.mode, behaviour=args.behaviour,
                           response_behaviour=args.respond_with, seconds=args.seconds, prior=args.prior,
-                          cell_size=parse_size(args.size), fast_retarget=args.fast_retarget)
+                          cell_size=parse_size(args.size), fast_retarget=args.fast_retarget, state_pb=args.state_pb,
+                          seed=args.seed)
     model = load_checkpoint(args.model)[0] if args.model else None
     response = load_checkpoint(args.response_model)[0] if args.response_model else None
     summary = run_mirror(args.clip, args.out, config, model=model, response_model=response)
