@@ -21,7 +21,8 @@ from emosim.data.clip import Clip
 from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json
 
-__all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "guess_behaviour"]
+__all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "MIN_UPRIGHT_S", "guess_behaviour",
+           "upright_frames"]
 
 #: Physics mode of the response (`emosim.sim.TrackConfig.mode`).
 DEFAULT_MODE = "pd"
@@ -31,6 +32,9 @@ STATE_PBS: tuple[str, ...] = ("mean", "map", "sample")
 
 #: Below this mean root speed a clip counts as standing.
 WALK_SPEED_MPS = 0.3
+
+#: The shortest upright stretch of the simulated response that is recognised (seconds).
+MIN_UPRIGHT_S = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +113,17 @@ def _fmt_pb(pb: np.ndarray, digits: int) -> str:
 
 def _probs(p: np.ndarray, names) -> dict[str, float]:
     return {e: float(v) for e, v in zip(names, p)}
+
+
+def upright_frames(roll) -> int:
+    """Frames of a rollout before its fall (all of them when it did not fall).
+
+    The frames after a fall show a body on the ground, not the answer's
+    motion: recognising them would report the emotion of lying down.
+    """
+    if not roll.fell or roll.time_to_fall_s is None:
+        return roll.n_frames
+    return int(min(roll.n_frames, max(0, round(roll.time_to_fall_s * roll.fps))))
 
 
 def _state_pb(model, state: np.ndarray, config: MirrorConfig) -> tuple[np.ndarray, str]:
@@ -194,8 +209,12 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
     ref_resp.save(out / "response_ref.npz")
     body, spec = model_and_spec(ref_resp)
     roll = track(ref_resp, track_config, model=body, spec=spec)
-    simulated = Clip(positions=roll.keypoints_world_m, fps=roll.fps, behaviour=answer, source="mirror simulated")
-    felt = emotion_posterior(response_model, [simulated]) if simulated.n_frames >= 3 else None
+    upright = upright_frames(roll)  # the body on the ground after a fall is not the answer's motion
+    felt = None
+    if upright >= max(3, MIN_UPRIGHT_S * roll.fps):
+        simulated = Clip(positions=roll.keypoints_world_m[:upright], fps=roll.fps, behaviour=answer,
+                         source="mirror simulated, before any fall")
+        felt = emotion_posterior(response_model, [simulated])
 
     say("rendering observed | response")
     policy_name = config.policy if isinstance(policy, str) else Path(config.policy).stem
@@ -223,8 +242,11 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
                      "matches_target": again.labels[0] == target},
         "physics": {"mode": roll.mode, "frames": ref_resp.n_frames, "frames_simulated": roll.n_frames,
                     "fell": roll.fell, "time_to_fall_s": roll.time_to_fall_s, "stop_reason": roll.stop_reason,
+                    # recognised on the frames before the fall only; null when under MIN_UPRIGHT_S
+                    "simulated_upright_s": upright / roll.fps,
                     "simulated_recognised": felt.labels[0] if felt is not None else None,
-                    "simulated_posterior": _probs(felt.posterior[0], names) if felt is not None else None},
+                    "simulated_posterior": _probs(felt.posterior[0], names) if felt is not None else None,
+                    "simulated_matches_target": felt.labels[0] == target if felt is not None else None},
         "video": str(video),
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(config).items()},
     }

@@ -9,7 +9,7 @@ import pytest
 
 from emosim.cli.main import main
 from emosim.errors import ConfigError
-from emosim.mirror import DEFAULT_MODE, MirrorConfig, guess_behaviour
+from emosim.mirror import DEFAULT_MODE, MIN_UPRIGHT_S, MirrorConfig, guess_behaviour, upright_frames
 from emosim.model.checkpoint import save_checkpoint
 from emosim.model.config import fast
 from emosim.model.train import train
@@ -41,6 +41,15 @@ def test_a_state_becomes_the_answers_pb_three_ways():
     assert abs(draws.count(names[1]) / 200 - 0.5) < 0.1 and set(draws) == set(names)
     pb, target = _state_pb(model, state, MirrorConfig(state_pb="sample", seed=3))
     assert np.allclose(pb, cents[names.index(target)])
+
+
+def test_only_the_frames_before_a_fall_count_as_the_simulated_answer():
+    from types import SimpleNamespace
+
+    roll = lambda fell, t: SimpleNamespace(n_frames=120, fps=60.0, fell=fell, time_to_fall_s=t)  # noqa: E731
+    assert upright_frames(roll(False, None)) == 120
+    assert upright_frames(roll(True, 0.65)) == 39  # frame 39 is the first one fallen
+    assert upright_frames(roll(True, 5.0)) == 120 and upright_frames(roll(True, 0.0)) == 0
 
 
 def test_config_and_behaviour_guess():
@@ -80,7 +89,11 @@ def test_mirror_answers_an_observed_clip_with_the_state_its_policy_asks_for(tmp_
     state = np.array([summary["state"][n] for n in names])
     assert np.allclose(summary["response"]["pb"], state @ cents)  # the PB is the state's mixture
     assert summary["response"]["recognised"] == "joy" and summary["response"]["matches_target"]
-    assert summary["physics"]["mode"] == "pd" and summary["physics"]["frames_simulated"] >= 2
+    phys = summary["physics"]
+    assert phys["mode"] == "pd" and phys["frames_simulated"] >= 2
+    if phys["fell"]:  # recognised on the upright frames only, and not at all when they are too few
+        assert phys["simulated_upright_s"] == pytest.approx(phys["time_to_fall_s"], abs=1 / 60)
+    assert (phys["simulated_recognised"] is None) == (phys["simulated_upright_s"] < MIN_UPRIGHT_S)
     assert json.loads((out / "mirror.json").read_text()) == summary
     for name in ("mirror.mp4", "response.npz", "response_ref.npz"):
         assert (out / name).stat().st_size > 0
