@@ -64,6 +64,19 @@ def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
     assert clip.fps == 120.0 and clip.n_frames == 121 and np.isfinite(clip.positions).all()
 
 
+def test_train_mirror_also_learns_each_clips_mirror_image(tmp_path, data_dir, capsys, monkeypatch):
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    from emosim.model.checkpoint import load_checkpoint
+
+    out = tmp_path / "m.pt"
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(out), "--epochs", "0",
+                 "--mirror"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["clips"] == 12 and summary["mirror"] is True
+    model, _ = load_checkpoint(out)
+    assert len(model.emotions) == 12 and sorted(model.emotions[6:]) == sorted(model.emotions[:6])
+
+
 def test_bad_input_is_one_line_error(tmp_path, data_dir, capsys):
     assert main(["train", "--data", str(tmp_path / "nope"), "--behaviour", "walk", "--out", str(tmp_path / "m.pt")]) == 2
     assert "expected 'synth' or a folder" in capsys.readouterr().err

@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
     p.add_argument("--resume", action="store_true", help="continue training the checkpoint at --out")
+    p.add_argument("--mirror", action="store_true",
+                   help="also learn each clip's left-right mirror image (same emotion): twice the takes; "
+                        "pass it again with --resume")
     p.add_argument("--validation", default=None, metavar="DATA",
                    help="'synth' or a folder of labelled clips to fit the posterior's temperatures on "
                         "(never the clips you test on); default: temperature 1, not calibrated")
@@ -159,6 +162,8 @@ def _train(args: argparse.Namespace) -> int:
     if args.interval_prior is not None:
         preset = preset.with_(interval_prior=args.interval_prior)
     clips = _load_clips(args.data, args.behaviour, args.view, args.subject, args.takes)
+    if args.mirror:  # a sad walk mirrored is a sad walk (Clip.mirrored); the Bandai study's --mirror
+        clips = clips + [c.mirrored() for c in clips]
     validation = (_load_clips(args.validation, args.behaviour, args.view, args.subject, args.validation_takes)
                   if args.validation is not None else None)
     resume = None
@@ -169,7 +174,7 @@ def _train(args: argparse.Namespace) -> int:
     res = train(clips, preset, view=args.view, epochs=args.epochs, resume=resume, progress=True)
     m = calibrate_stream(calibrate(res.model, validation), validation) if validation else res.model
     save_checkpoint(args.out, m, res.state)
-    print(json.dumps({"model": str(args.out), "clips": len(clips), "epochs": res.state.epoch,
+    print(json.dumps({"model": str(args.out), "clips": len(clips), "mirror": args.mirror, "epochs": res.state.epoch,
                       "train_seconds": round(res.seconds, 3), "final_loss": res.final_loss,
                       "min_pb_distance": m.min_pb_distance(), "min_centroid_distance": m.min_centroid_distance(),
                       "trained_pb": {n: c.tolist() for n, c in zip(*m.centroids())},
