@@ -7,6 +7,10 @@ playback of a reference). The rules:
 - A skeleton foot point is in contact when it is within `height_tol_m` of its own floor
   (the 2nd percentile of its height over the clip, robust to a few bad frames) and, if a
   speed limit is given, slower than it horizontally (`keypoint_contacts`).
+- A stance run shorter than a few frames is flicker, not a step (`drop_short_runs`); the
+  stance labels of a clip (emosim.data.metrics.stance_contacts) are the height-and-speed
+  rule with such runs dropped. The RNNPB's contact channels, `Clip.contacts` and the
+  retargeter's stance flags are all these labels.
 - A humanoid box corner touches the floor when it is lower than `CONTACT_TOL_M` (`touching`).
 - Skate is the mean horizontal speed of a point between two consecutive frames in which it is
   in contact at both (`skate_mps`): how fast a planted foot slides.
@@ -20,14 +24,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "touching", "skate_mps", "corner_contact_metrics"]
+__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics"]
 
 #: A humanoid foot-box corner within 5 mm of the floor touches it.
 CONTACT_TOL_M = 0.005
 
 
 def keypoint_contacts(points_m: np.ndarray, fps: float, height_tol_m: float = 0.025,
-                      speed_tol_mps: float | None = None, floor_percentile: float = 2.0) -> np.ndarray:
+                      speed_tol_mps: float | None = None, floor_percentile: float = 2.0,
+                      floor_m: np.ndarray | None = None) -> np.ndarray:
     """(T, P) contact flags of skeleton foot points (T, P, 3): near their own floor, optionally slow.
 
     Args:
@@ -36,14 +41,31 @@ def keypoint_contacts(points_m: np.ndarray, fps: float, height_tol_m: float = 0.
         height_tol_m: a point is down within this of its floor (its `floor_percentile` height).
         speed_tol_mps: if given, a point must also move slower than this horizontally.
         floor_percentile: percentile of each point's height taken as its floor.
+        floor_m: (P,) each point's floor height, given instead of read off these frames (a
+            stream, which has not seen its floor yet).
     """
     z = points_m[..., 2]
-    floor = np.percentile(z, floor_percentile, axis=0)
+    floor = np.percentile(z, floor_percentile, axis=0) if floor_m is None else np.asarray(floor_m, dtype=np.float64)
     contact = z < floor + height_tol_m
     if speed_tol_mps is not None and points_m.shape[0] > 1:
         v = np.gradient(points_m[..., :2], 1.0 / fps, axis=0)
         contact &= np.linalg.norm(v, axis=-1) < speed_tol_mps
     return contact
+
+
+def drop_short_runs(flags: np.ndarray, min_frames: int) -> np.ndarray:
+    """Clear runs of True shorter than `min_frames` in each column of a (T, K) bool array."""
+    out = np.array(flags, dtype=bool)
+    if min_frames <= 1:
+        return out
+    for k in range(out.shape[1]):
+        col = out[:, k]
+        edges = np.diff(np.concatenate([[0], col.astype(np.int8), [0]]))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        for s, e in zip(starts, ends):
+            if e - s < min_frames:
+                col[s:e] = False
+    return out
 
 
 def touching(z_m: np.ndarray) -> np.ndarray:

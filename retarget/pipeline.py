@@ -1,4 +1,4 @@
-"""`retarget(clip) -> Reference`: calibrate, detect stance, solve the sequence, and measure it."""
+"""`retarget(clip) -> Reference`: calibrate, detect stance (or take the clip's own), solve the sequence, and measure it."""
 
 from __future__ import annotations
 
@@ -42,7 +42,9 @@ def retarget(clip: Clip, model: mujoco.MjModel | None = None, config: RetargetCo
     """Retarget a clip onto the humanoid with one whole-sequence optimisation.
 
     Args:
-        clip: 26-joint (or 9-joint upper-body) positions, metres, Z up.
+        clip: 26-joint (or 9-joint upper-body) positions, metres, Z up. Its stance flags are
+            `clip.contacts` when it carries them (a generated clip's, which its feet were
+            locked to), else detected on it (`retarget.detect_stance`).
         model: the humanoid to use as is (no bone scaling); default: assets/humanoid.xml,
             scaled to the performer when config.calibrate == "model".
         config: solver settings.
@@ -57,7 +59,9 @@ def retarget(clip: Clip, model: mujoco.MjModel | None = None, config: RetargetCo
     targets = np.array(clip.positions)
     targets[:, :, 2] -= calib.ground_z_m
     grounded = clip.replace(positions=targets)
-    if clip.view == "full":
+    if clip.view == "full" and clip.contacts is not None:  # labels the clip carries (a generated clip's locked feet)
+        contacts = np.array(clip.contacts, dtype=bool)
+    elif clip.view == "full":
         contacts = detect_stance(grounded, config.contact_height_m, config.contact_speed_mps, config.min_stance_frames)
     else:  # the legs are held standing: both feet stay planted
         contacts = np.ones((clip.n_frames, 4), dtype=bool)

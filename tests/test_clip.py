@@ -75,6 +75,40 @@ def test_save_load_round_trip(tmp_path, walk_clip):
     assert not list(path.parent.glob(".*")), "no temporary files left behind"
 
 
+def _alternating_contacts(n: int) -> np.ndarray:
+    """(n, 4) stance flags that change every 10 frames, heel and ball of a foot together."""
+    right = (np.arange(n) // 10) % 2 == 0
+    return np.stack([right, right, ~right, ~right], axis=1)
+
+
+def test_contacts_round_trip_resample_and_slice(tmp_path, walk_clip):
+    flags = _alternating_contacts(walk_clip.n_frames)
+    clip = walk_clip.replace(contacts=flags)
+    assert not clip.contacts.flags.writeable
+    back = Clip.load(clip.save(tmp_path / "c.npz"))
+    np.testing.assert_array_equal(back.contacts, flags)
+    up = clip.resample(120)  # each new frame takes the nearest old frame's label
+    np.testing.assert_array_equal(up.contacts[::2], flags)
+    np.testing.assert_array_equal(clip.resample(30).contacts, flags[::2])
+    part = clip.frames(5, 25)
+    assert part.n_frames == 20 and np.array_equal(part.contacts, flags[5:25])
+    assert clip.upper().contacts is None  # the upper view has no feet
+    assert clip.canonicalise().contacts is not None
+    with pytest.raises(DataError, match=r"contacts of clip test: got shape \(3, 4\)"):
+        walk_clip.replace(contacts=flags[:3])
+
+
+def test_a_file_without_contacts_loads(tmp_path, walk_clip):
+    """Clips saved before `contacts` existed have no such array: they load with contacts None."""
+    old = tmp_path / "old.npz"
+    np.savez(old, format_version=np.int64(1), positions=walk_clip.positions, fps=np.float64(60.0),
+             emotion=np.str_("joy"), behaviour=np.str_("walk"), subject=np.str_("s1"), take=np.int64(2),
+             source=np.str_("old"))
+    back = Clip.load(old)
+    assert back.contacts is None and back.emotion == "joy"
+    assert "contacts" not in np.load(walk_clip.save(tmp_path / "none.npz")).files
+
+
 def test_load_errors(tmp_path):
     with pytest.raises(DataError, match="no such clip file"):
         Clip.load(tmp_path / "missing.npz")

@@ -16,6 +16,7 @@ from emosim.data.metrics import (
     inspect,
     mean_speed_mps,
     motion_energy_mps,
+    stance_contacts,
 )
 from tests.test_clip import _standing_pose
 
@@ -72,6 +73,21 @@ def test_lifted_foot_is_not_in_contact():
     contact = foot_contacts(_clip(pos))
     assert contact[:30].all()
     assert not contact[30:, 2:].any() and contact[30:, :2].all()
+
+
+def test_stance_labels_need_a_slow_foot_for_a_tenth_of_a_second():
+    pos = np.repeat(_standing_pose()[None], 60, axis=0)  # 2 s at 30 Hz
+    up = [J["LeftFoot"], J["LeftToe"]]
+    pos[:, up, 2] += 0.10
+    pos[10:12, up, 2] -= 0.10  # down for 2 frames: flicker, not a step
+    pos[30:40, up, 2] -= 0.10  # down for 10 frames: a step
+    t = np.arange(60) / 30.0
+    pos[:, J["RightToe"], 0] += 0.5 * t  # the right ball slides at 0.5 m/s: it bears no weight
+    flags = stance_contacts(_clip(pos, fps=30.0))
+    assert flags[:, 0].all() and not flags[:, 1].any()
+    assert not flags[10:12, 2:].any() and flags[30:40, 2:].all() and flags[:, 2:].sum() == 20
+    # the same clip at 120 Hz: still a 0.1 s minimum, not 3 frames
+    assert stance_contacts(_clip(pos, fps=30.0).resample(120.0))[40:48, 2:].sum() == 0
 
 
 def test_head_pitch_sign_and_arm_swing():

@@ -302,6 +302,16 @@ def test_short_stance_runs_are_dropped():
     np.testing.assert_array_equal(out[:, 1], [False, False, False, True, True, True])
 
 
+def test_a_clip_s_own_contacts_replace_stance_detection():
+    clip = synth_clip("joy", "walk", duration_s=0.3, fps=30.0)
+    detected = retarget.detect_stance(clip)
+    own = ~detected  # labels the detector would never give: the clip's own must be what is used
+    ref = retarget.retarget(clip.replace(contacts=own), config=RetargetConfig.fast(iterations=0, offset_rounds=0))
+    np.testing.assert_array_equal(ref.contacts, own)
+    plain = retarget.retarget(clip, config=RetargetConfig.fast(iterations=0, offset_rounds=0))
+    np.testing.assert_array_equal(plain.contacts, detected)
+
+
 @pytest.mark.parametrize("frames", [1, 2])
 def test_very_short_clips(frames):
     clip = synth_clip("joy", "walk", duration_s=0.1)

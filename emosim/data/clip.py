@@ -38,6 +38,12 @@ class Clip:
         subject: performer id ("" if unknown).
         take: take id within subject/emotion/behaviour.
         source: where the clip came from (file path, "synth", ...).
+        contacts: (T, 4) stance labels of RightFoot, RightToe, LeftFoot, LeftToe
+            (emosim.data.metrics.stance_contacts order), or None when the clip
+            does not carry them (a mocap take: they are worked out from the
+            positions where needed). Generated clips carry the contacts their
+            feet were locked to; the retargeter takes them instead of detecting
+            stance again.
     """
 
     positions: np.ndarray
@@ -47,6 +53,7 @@ class Clip:
     subject: str = ""
     take: int = 0
     source: str = ""
+    contacts: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pos = check_positions(self.positions, what=f"positions of clip {self.source or '<unnamed>'}", joints=None)
@@ -59,6 +66,14 @@ class Clip:
         check_label(self.emotion, LABELS, "emotion")
         check_label(self.behaviour, BEHAVIOURS, "behaviour")
         object.__setattr__(self, "take", int(self.take))
+        if self.contacts is not None:
+            flags = np.asarray(self.contacts)
+            if flags.shape != (pos.shape[0], len(FOOT_INDICES)) or pos.shape[1] != NUM_JOINTS:
+                raise DataError(f"contacts of clip {self.source or '<unnamed>'}: got shape {flags.shape}; expected "
+                                f"({pos.shape[0]}, {len(FOOT_INDICES)}) on a 26-joint clip")
+            flags = flags.astype(bool)
+            flags.setflags(write=False)
+            object.__setattr__(self, "contacts", flags)
 
     # ------------------------------------------------------------------ views
     @property
@@ -85,7 +100,13 @@ class Clip:
         """This clip reduced to the 9-joint upper-body view."""
         if self.view == "upper":
             return self
-        return self.replace(positions=upper_body(self.positions))
+        return self.replace(positions=upper_body(self.positions), contacts=None)
+
+    def frames(self, start: int | None = None, stop: int | None = None) -> "Clip":
+        """Frames start..stop-1 (Python slice rules), contacts cut alike."""
+        cut = slice(start, stop)
+        return self.replace(positions=self.positions[cut],
+                            contacts=None if self.contacts is None else self.contacts[cut])
 
     def replace(self, **changes) -> "Clip":
         """A copy with some fields changed (dataclasses.replace)."""
@@ -112,7 +133,11 @@ class Clip:
         out = np.empty((n_new, flat.shape[1]))
         for k in range(flat.shape[1]):
             out[:, k] = np.interp(t_new, t_old, flat[:, k])
-        return self.replace(positions=out.reshape(n_new, -1, 3), fps=fps)
+        contacts = None
+        if self.contacts is not None:  # each new frame takes the label of the nearest old one
+            nearest = np.clip(np.round(t_new * self.fps).astype(int), 0, self.n_frames - 1)
+            contacts = self.contacts[nearest]
+        return self.replace(positions=out.reshape(n_new, -1, 3), fps=fps, contacts=contacts)
 
     def canonicalise(self, floor_percentile: float = 1.0) -> "Clip":
         """Floor at z = 0, facing +X at frame 0, pelvis (or torso) at the origin.
@@ -146,12 +171,13 @@ class Clip:
             subject=np.str_(self.subject),
             take=np.int64(self.take),
             source=np.str_(self.source),
+            **({} if self.contacts is None else {"contacts": self.contacts}),
         )
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Clip":
-        """Read a clip written by `save` (no pickles are loaded)."""
+        """Read a clip written by `save` (no pickles are loaded); files without contacts give contacts None."""
         path = Path(path)
         if not path.is_file():
             raise DataError(f"{path}: no such clip file")
@@ -172,6 +198,7 @@ class Clip:
                     subject=get("subject"),
                     take=int(z["take"]) if "take" in z.files else 0,
                     source=get("source") or str(path),
+                    contacts=z["contacts"] if "contacts" in z.files else None,
                 )
         except DataError:
             raise

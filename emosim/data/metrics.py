@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from emosim.constants import JOINT_INDEX, ROOT_JOINT, view_index
-from emosim.contact import keypoint_contacts, skate_mps
+from emosim.contact import drop_short_runs, keypoint_contacts, skate_mps
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_length_cv, heading_vectors
 from emosim.errors import DataError
@@ -21,6 +21,10 @@ __all__ = [
     "mean_speed_mps",
     "foot_contacts",
     "foot_skate_mps",
+    "stance_contacts",
+    "STANCE_HEIGHT_TOL_M",
+    "STANCE_SPEED_TOL_MPS",
+    "STANCE_MIN_S",
     "arm_swing_m",
     "head_pitch_deg",
     "trunk_pitch_deg",
@@ -82,6 +86,30 @@ def foot_contacts(clip: Clip, height_tol_m: float = 0.025, speed_tol_mps: float 
     """
     _require_full(clip, "foot contact")
     return keypoint_contacts(_foot_points(clip), clip.fps, height_tol_m, speed_tol_mps if clip.n_frames > 1 else None)
+
+
+#: Stance labels: a foot point within 3 cm of its floor...
+STANCE_HEIGHT_TOL_M = 0.03
+#: ... moving slower than 0.25 m/s ...
+STANCE_SPEED_TOL_MPS = 0.25
+#: ... for at least 3 frames at 30 Hz.
+STANCE_MIN_S = 0.1
+
+
+def stance_contacts(clip: Clip, height_tol_m: float = STANCE_HEIGHT_TOL_M, speed_tol_mps: float = STANCE_SPEED_TOL_MPS,
+                    min_frames: int | None = None) -> np.ndarray:
+    """(T, 4) stance labels of RightFoot, RightToe, LeftFoot, LeftToe: which foot points bear weight.
+
+    `foot_contacts` with a speed limit (a point sliding or swinging faster than
+    `speed_tol_mps` does not bear weight), and runs shorter than `min_frames` dropped
+    (default: `STANCE_MIN_S` at the clip's rate, at least 2 frames). The one labelling of
+    the project: the RNNPB's contact channels, `Clip.contacts` of generated clips and the
+    retargeter's stance flags (retarget.detect_stance) are these.
+    """
+    _require_full(clip, "stance labels")
+    if min_frames is None:
+        min_frames = max(2, int(round(STANCE_MIN_S * clip.fps)))
+    return drop_short_runs(foot_contacts(clip, height_tol_m, speed_tol_mps), min_frames)
 
 
 def foot_skate_mps(clip: Clip, height_tol_m: float = 0.025, swing_speed_mps: float = 1.0) -> float:

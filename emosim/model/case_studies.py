@@ -69,7 +69,7 @@ def closed_loop_report(model: TrainedRNNPB, clips: Sequence[Clip], seconds: floa
         rmse_1s = float(np.sqrt(((a[:n1] - b[:n1]) ** 2).sum(-1).mean()))
         fg, fr = emotion_features(gen), emotion_features(ref_v)
         per_s = int(round(gen.fps))
-        energy = [motion_energy_mps(gen.replace(positions=gen.positions[k * per_s: (k + 1) * per_s + 1]))
+        energy = [motion_energy_mps(gen.frames(k * per_s, (k + 1) * per_s + 1))
                   for k in range(max(1, (gen.n_frames - 1) // per_s))]
         e_ref = motion_energy_mps(ref_v)
         out[name] = {"finite": finite, "mean_pose_error_m": mean_pose_err, "rmse_first_second_m": rmse_1s,
@@ -100,7 +100,7 @@ def midpoint_report(model: TrainedRNNPB, seconds: float, out_fps: float | None =
     def features(pb, emotion):
         clip = generate(model, pb, seconds + warmup_s, out_fps=out_fps, emotion=emotion)
         skip = int(round(warmup_s * clip.fps))
-        return emotion_features(clip.replace(positions=clip.positions[skip:])), clip
+        return emotion_features(clip.frames(skip)), clip
 
     trained = dict(pb_targets(model, "trained"))
     feats = {n: features(pb, n)[0] for n, pb in trained.items()}
