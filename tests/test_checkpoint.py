@@ -64,3 +64,16 @@ def test_bad_files_raise_model_error(tmp_path):
     torch.save({"weights": {}}, other)
     with pytest.raises(ModelError, match="not an emosim RNNPB checkpoint"):
         load_checkpoint(other)
+
+
+def test_contact_channels_survive_the_checkpoint(tmp_path, trained):
+    _, res = trained
+    assert res.model.encoder.contacts  # "auto": on for the 26-joint view
+    model, _ = load_checkpoint(save_checkpoint(tmp_path / "c.pt", res.model))
+    assert model.encoder.contacts and np.array_equal(model.encoder.contact_floor_m, res.model.encoder.contact_floor_m)
+    assert model.preset.model.contacts == "auto"
+    old = fast().to_dict()
+    del old["model"]["contacts"]  # a preset saved before the option: its network had no channels
+    from emosim.model.config import Preset
+
+    assert Preset.from_dict(old).model.contacts == "off"

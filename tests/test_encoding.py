@@ -79,3 +79,30 @@ def test_errors_name_the_problem():
 
     with pytest.raises(ConfigError, match="'position'.*velocity, offset"):
         Encoder.fit([toy_clip("joy", "walk", seconds=0.5)], root="position")
+
+
+def test_contact_channels_carry_the_stance_labels():
+    from emosim.data.metrics import stance_contacts
+    from emosim.data.synth import synth_clip
+    from emosim.errors import ConfigError
+
+    walk = synth_clip("joy", "walk", duration_s=1.5, fps=30.0)
+    labels = stance_contacts(walk)
+    assert labels.any() and not labels.all()
+    enc = Encoder.fit([walk], contacts=True)
+    assert enc.dim == feature_dim("full", contacts=True) == 83 and enc.pose_dim == 79
+    f = enc.encode(walk)
+    assert np.array_equal(f[:, 79:], np.where(labels, 1.0, -1.0))  # fixed scaling: -1 off, +1 on
+    assert np.array_equal(f[:, :79], Encoder.fit([walk]).encode(walk))  # the pose part is as before
+    own = ~labels  # a clip's own contacts win over the labels worked out from its positions
+    assert np.array_equal(enc.encode(walk.replace(contacts=own))[:, 79:], np.where(own, 1.0, -1.0))
+    back = enc.decode(f)
+    assert np.array_equal(back.contacts, labels) and np.abs(back.positions - walk.positions).max() < 1e-9
+    assert np.allclose(enc.contact_values(f), labels)
+    assert np.allclose(enc.contact_floor_m[[0, 2]], walk.positions[:, [20, 24], 2].min(0), atol=0.01)  # the ankles'
+    enc2 = Encoder.from_state_dict(enc.state_dict())
+    assert enc2.contacts and np.array_equal(enc2.contact_floor_m, enc.contact_floor_m)
+    old = {k: v for k, v in Encoder.fit([walk]).state_dict().items() if k != "contacts"}
+    assert not Encoder.from_state_dict(old).contacts and Encoder.from_state_dict(old).dim == 79
+    with pytest.raises(ConfigError, match="26-joint view"):
+        Encoder.fit([walk.upper()], contacts=True)

@@ -95,7 +95,12 @@ def test_auto_root_encoding_and_streamed_features_match_the_encoder(behaviour, v
     sr = StreamingRecognizer(m, dataclasses.replace(m.preset.recognition, stream_window=100))
     sr.run(clip)
     streamed = np.stack(sr._features)  # every frame but the last (its feature needs the next frame)
-    assert np.allclose(streamed, m.encoder.encode(clip)[:-1], atol=1e-9)
+    batch = m.encoder.encode(clip)[:-1]
+    pose = m.encoder.pose_dim
+    assert np.allclose(streamed[:, :pose], batch[:, :pose], atol=1e-9)
+    assert m.encoder.contacts == (view == "full")  # contact channels: the 26-joint view only
+    if m.encoder.contacts:  # a stream labels against the training floor and cannot drop short runs
+        assert np.mean(streamed[:, pose:] == batch[:, pose:]) > 0.9
 
 
 def test_classify_and_distance_table(model):

@@ -148,6 +148,11 @@ class ModelConfig:
             Kinect torso's position drifts with the camera noise, and on the
             synthetic Kinect stands offsets cut Case 2 unseen-take accuracy
             to 0.80-0.93 over seeds 0-2).
+        contacts: the four foot contact channels of the encoding
+            (`emosim.model.encoding`): "on", "off", or "auto": on for the
+            26-joint view (the upper view has no feet). The network learns the
+            stance labels with the pose and generation locks the feet to them
+            (`emosim.model.footlock`); the paper's network has no such channels.
     """
 
     hidden: int = 100
@@ -155,6 +160,7 @@ class ModelConfig:
     fps: float | None = None
     dtype: str = "float32"
     root: str = "auto"
+    contacts: str = "auto"
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.pb_size < 1:
@@ -163,6 +169,8 @@ class ModelConfig:
             raise ConfigError(f"unknown dtype {self.dtype!r}; expected float32 or float64")
         if self.root not in ("velocity", "offset", "auto"):
             raise ConfigError(f"unknown root encoding {self.root!r}; expected velocity, offset or auto")
+        if self.contacts not in ("on", "off", "auto"):
+            raise ConfigError(f"unknown contacts setting {self.contacts!r}; expected on, off or auto")
         if self.fps is not None and self.fps <= 0:
             raise ConfigError(f"fps={self.fps}: expected a positive rate or None")
 
@@ -351,8 +359,8 @@ class Preset:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Preset":
-        """Inverse of `to_dict`."""
-        return cls(name=d["name"], model=ModelConfig(**d["model"]), train=TrainConfig(**d["train"]),
+        """Inverse of `to_dict` (a preset saved before contact channels existed had none: contacts "off")."""
+        return cls(name=d["name"], model=ModelConfig(**{"contacts": "off", **d["model"]}), train=TrainConfig(**d["train"]),
                    recognition=RecognitionConfig(**d["recognition"]))
 
     def with_(self, **changes) -> "Preset":

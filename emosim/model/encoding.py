@@ -30,6 +30,18 @@ frame; it repeats the previous frame's velocity (it is never needed to decode).
 
 `decode(encode(clip), start=root_start(clip))` gives the clip back up to float
 error; canonical clips start at (0, 0, yaw 0), the default start.
+
+With `contacts=True` (26-joint view) four contact channels follow:
+
+    [ ... | c_RightFoot, c_RightToe, c_LeftFoot, c_LeftToe ]
+
+the clip's stance labels (`Clip.contacts` when it carries them, else
+`emosim.data.metrics.stance_contacts`, the labels the retargeter uses), 1 in
+stance and 0 otherwise, normalised with a fixed mean and std of 0.5 (so they
+read -1 / +1 whatever the data: a stand in stance throughout would otherwise
+have a zero std, and one frame off the floor would read as a huge value). The
+network predicts them with the pose, and generation locks the feet to them
+(`emosim.model.footlock`).
 """
 
 from __future__ import annotations
@@ -39,12 +51,15 @@ from typing import Sequence
 
 import numpy as np
 
-from emosim.constants import DEFAULT_FPS, JOINT_INDEX, NUM_JOINTS, UPPER_BODY_INDICES, VIEWS
+from emosim.constants import DEFAULT_FPS, FOOT_INDICES, JOINT_INDEX, NUM_JOINTS, UPPER_BODY_INDICES, VIEWS
+from emosim.contact import keypoint_contacts
 from emosim.data.clip import Clip
+from emosim.data.metrics import STANCE_HEIGHT_TOL_M, STANCE_SPEED_TOL_MPS, stance_contacts
 from emosim.data.skeleton import check_positions, heading_angles
 from emosim.errors import ConfigError, DataError, ShapeError
 
-__all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index", "ROOT_MODES"]
+__all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index", "ROOT_MODES",
+           "N_CONTACTS"]
 
 #: How the root's horizontal motion is encoded: per-frame velocities, or offsets from frame 0.
 ROOT_MODES: tuple[str, ...] = ("velocity", "offset")
@@ -52,6 +67,9 @@ ROOT_MODES: tuple[str, ...] = ("velocity", "offset")
 #: Normalisation never divides by less than this (a constant feature, e.g. a
 #: fixed bone, would otherwise blow up to huge values).
 _STD_FLOOR = 1e-3
+
+#: Contact channels of the 26-joint view: RightFoot, RightToe, LeftFoot, LeftToe (FOOT_INDICES order).
+N_CONTACTS = len(FOOT_INDICES)
 
 
 def root_index(view: str) -> int:
@@ -68,9 +86,9 @@ def _n_joints(view: str) -> int:
     return NUM_JOINTS if view == "full" else len(UPPER_BODY_INDICES)
 
 
-def feature_dim(view: str) -> int:
-    """Feature size D: 3 (J - 1) pose + 1 height + 2 velocity + 1 yaw rate (79 full, 28 upper)."""
-    return 3 * (_n_joints(view) - 1) + 4
+def feature_dim(view: str, contacts: bool = False) -> int:
+    """Feature size D: 3 (J - 1) pose + 1 height + 2 velocity + 1 yaw rate (79 full, 28 upper), + 4 contacts."""
+    return 3 * (_n_joints(view) - 1) + 4 + (N_CONTACTS if contacts else 0)
 
 
 def _rot2(angle: np.ndarray) -> np.ndarray:
@@ -168,6 +186,10 @@ class Encoder:
         std: (D,) feature standard deviation (floored at 1e-3).
         fps: frame rate of the training clips (generation integrates at this rate).
         root: root encoding, "velocity" or "offset" (see the module docstring).
+        contacts: whether the features end with the four contact channels (26-joint view).
+        contact_floor_m: (4,) each contact point's floor height over the training clips
+            (mean of their 2nd percentiles): the floor a stream is labelled against
+            before it has shown its own (`encode_streamed`). None without contacts.
     """
 
     view: str
@@ -175,10 +197,19 @@ class Encoder:
     std: np.ndarray
     fps: float = DEFAULT_FPS
     root: str = "velocity"
+    contacts: bool = False
+    contact_floor_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _check_root(self.root)
-        D = feature_dim(self.view)
+        if self.contacts and self.view != "full":
+            raise ConfigError(f"contact channels need the 26-joint view (feet); this encoder is {self.view!r}")
+        if self.contacts:
+            floor = np.zeros(N_CONTACTS) if self.contact_floor_m is None else np.asarray(self.contact_floor_m, np.float64)
+            if floor.shape != (N_CONTACTS,):
+                raise ShapeError("encoder contact_floor_m", f"({N_CONTACTS},)", floor.shape)
+            object.__setattr__(self, "contact_floor_m", floor)
+        D = feature_dim(self.view, self.contacts)
         for name in ("mean", "std"):
             arr = np.asarray(getattr(self, name), dtype=np.float64).copy()
             if arr.shape != (D,):
@@ -191,11 +222,28 @@ class Encoder:
     @property
     def dim(self) -> int:
         """Feature size D."""
+        return feature_dim(self.view, self.contacts)
+
+    @property
+    def pose_dim(self) -> int:
+        """Size of the features before the contact channels (79 full, 28 upper)."""
         return feature_dim(self.view)
 
+    @staticmethod
+    def clip_contacts(clip: Clip) -> np.ndarray:
+        """(T, 4) stance labels of a 26-joint clip: its own `contacts`, else `stance_contacts`."""
+        return np.asarray(clip.contacts if clip.contacts is not None else stance_contacts(clip), dtype=bool)
+
+    def _raw(self, clip: Clip) -> np.ndarray:
+        raw = raw_features(clip.positions, clip.fps, self.root)
+        if not self.contacts:
+            return raw
+        return np.concatenate([raw, self.clip_contacts(clip).astype(np.float64)], axis=1)
+
     @classmethod
-    def fit(cls, clips: Sequence[Clip], view: str | None = None, root: str = "velocity") -> "Encoder":
-        """Fit mean/std on the frames of `clips` (all of the same view and fps)."""
+    def fit(cls, clips: Sequence[Clip], view: str | None = None, root: str = "velocity",
+            contacts: bool = False) -> "Encoder":
+        """Fit mean/std on the frames of `clips` (all of the same view and fps); `contacts`: add the contact channels."""
         if not clips:
             raise DataError("Encoder.fit: no clips given")
         view = view or clips[0].view
@@ -207,7 +255,15 @@ class Encoder:
         if any(abs(c.fps - fps) > 1e-9 for c in clips):
             raise DataError(f"Encoder.fit: clips have different fps {sorted({c.fps for c in clips})}; resample first")
         feats = np.concatenate([raw_features(c.positions, c.fps, root) for c in clips])
-        return cls(view=view, mean=feats.mean(0), std=np.maximum(feats.std(0), _STD_FLOOR), fps=fps, root=root)
+        mean, std = feats.mean(0), np.maximum(feats.std(0), _STD_FLOOR)
+        floor = None
+        if contacts:
+            if view != "full":
+                raise ConfigError(f"contact channels need the 26-joint view (feet); got {view!r}")
+            mean = np.concatenate([mean, np.full(N_CONTACTS, 0.5)])
+            std = np.concatenate([std, np.full(N_CONTACTS, 0.5)])
+            floor = np.mean([np.percentile(c.positions[:, list(FOOT_INDICES), 2], 2.0, axis=0) for c in clips], axis=0)
+        return cls(view=view, mean=mean, std=std, fps=fps, root=root, contacts=contacts, contact_floor_m=floor)
 
     def _check_clip(self, clip: Clip) -> Clip:
         if self.view == "upper" and clip.view == "full":
@@ -221,22 +277,41 @@ class Encoder:
     def encode(self, clip: Clip) -> np.ndarray:
         """Normalised features (T, D) of a clip (resampled to the encoder's fps if needed)."""
         clip = self._check_clip(clip)
-        return (raw_features(clip.positions, clip.fps, self.root) - self.mean) / self.std
+        return (self._raw(clip) - self.mean) / self.std
 
-    def encode_streamed(self, first: np.ndarray, prev: np.ndarray, cur: np.ndarray) -> np.ndarray:
+    def encode_streamed(self, first: np.ndarray, prev: np.ndarray, cur: np.ndarray,
+                        contacts: np.ndarray | None = None) -> np.ndarray:
         """Normalised feature (D,) of frame `prev` of a stream, given the frame after it.
 
         Args:
             first, prev, cur: (J, 3) positions in this encoder's view and rate: the
                 stream's first frame (the origin of "offset" root features), the
                 frame to encode, and the next one (its velocity).
-        Equals row t of `encode` on the whole stream.
+            contacts: (4,) stance labels of `prev`, for an encoder with contact channels;
+                default: the height-and-speed rule of `stance_contacts` against the
+                training floor (`contact_floor_m`), speed from `prev` to `cur`, no
+                short runs dropped (a stream cannot see ahead).
+        Equals row t of `encode` on the whole stream, but for the contact channels
+        when their default differs from the whole clip's labels.
         """
         if self.root == "offset":
             f = raw_features(np.stack([first, prev]), self.fps, "offset")[1]
         else:
             f = raw_features(np.stack([prev, cur]), self.fps)[0]
+        if self.contacts:
+            if contacts is None:
+                feet = np.stack([prev, cur])[:, list(FOOT_INDICES)]
+                contacts = keypoint_contacts(feet, self.fps, STANCE_HEIGHT_TOL_M, STANCE_SPEED_TOL_MPS,
+                                             floor_m=self.contact_floor_m)[0]
+            f = np.concatenate([f, np.asarray(contacts, dtype=np.float64).reshape(N_CONTACTS)])
         return (f - self.mean) / self.std
+
+    def contact_values(self, features: np.ndarray) -> np.ndarray:
+        """(T, 4) contact channels of normalised features, back in label units (about 0..1; > 0.5: in stance)."""
+        if not self.contacts:
+            raise ConfigError("this encoder has no contact channels")
+        f = np.asarray(features, dtype=np.float64)
+        return f[:, self.pose_dim:] * self.std[self.pose_dim:] + self.mean[self.pose_dim:]
 
     def decode(self, features: np.ndarray, start: tuple[float, float, float] = (0.0, 0.0, 0.0), **labels) -> Clip:
         """A Clip from normalised features (T, D); `labels` go to the Clip (emotion=..., behaviour=...)."""
@@ -244,19 +319,27 @@ class Encoder:
         if f.ndim != 2 or f.shape[1] != self.dim:
             raise ShapeError(f"{self.view} features", f"(T, {self.dim})", f.shape)
         raw = f * self.std + self.mean
-        pos = features_to_positions(raw, self.fps, self.view, start, self.root)
+        pos = features_to_positions(raw[:, : self.pose_dim], self.fps, self.view, start, self.root)
         labels.setdefault("source", "rnnpb")
+        if self.contacts:
+            labels.setdefault("contacts", raw[:, self.pose_dim:] > 0.5)
         return Clip(positions=pos, fps=self.fps, **labels)
 
     def state_dict(self) -> dict:
         """Plain types and tensors only, for torch.save(weights_only=True) checkpoints."""
         import torch
 
-        return {"view": self.view, "fps": float(self.fps), "root": self.root,
-                "mean": torch.from_numpy(np.array(self.mean)), "std": torch.from_numpy(np.array(self.std))}
+        d = {"view": self.view, "fps": float(self.fps), "root": self.root, "contacts": bool(self.contacts),
+             "mean": torch.from_numpy(np.array(self.mean)), "std": torch.from_numpy(np.array(self.std))}
+        if self.contacts:
+            d["contact_floor_m"] = torch.from_numpy(np.array(self.contact_floor_m))
+        return d
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "Encoder":
-        """Inverse of `state_dict`."""
+        """Inverse of `state_dict` (encoders saved before contact channels load without them)."""
+        floor = state.get("contact_floor_m")
         return cls(view=str(state["view"]), fps=float(state["fps"]), root=str(state.get("root", "velocity")),
-                   mean=np.asarray(state["mean"].numpy()), std=np.asarray(state["std"].numpy()))
+                   mean=np.asarray(state["mean"].numpy()), std=np.asarray(state["std"].numpy()),
+                   contacts=bool(state.get("contacts", False)),
+                   contact_floor_m=None if floor is None else np.asarray(floor.numpy()))

@@ -297,7 +297,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         root = mc.root
         if root == "auto":
             root = "offset" if view == "full" and clips[0].behaviour == "stand" else "velocity"
-        encoder = Encoder.fit(src, view, root=root)
+        encoder = Encoder.fit(src, view, root=root, contacts=mc.contacts == "on" or (mc.contacts == "auto" and view == "full"))
         net = RNNPB(encoder.dim, mc.hidden, mc.pb_size, seed=tc.seed, dtype=dtype)
         if tc.pb_init == "features":
             rho0 = feature_rho([encoder.encode(c) for c in src], groups, mc.pb_size, tc.pb_init_radius)
