@@ -104,11 +104,13 @@ def test_case1_walks_stay_on_their_attractor():
 def test_generated_skeletons_are_rigid(model):
     from emosim.data.skeleton import bone_length_cv, bone_lengths
 
-    loose = generate(model, np.array([0.4, 0.6]), 2.0, rigid=False)
-    rigid = generate(model, np.array([0.4, 0.6]), 2.0)
+    loose = generate(model, np.array([0.4, 0.6]), 2.0, rigid=False, foot_lock=False)
+    rigid = generate(model, np.array([0.4, 0.6]), 2.0, foot_lock=False)
     assert bone_length_cv(rigid.positions) < 1e-9 < bone_length_cv(loose.positions)
     assert np.allclose(bone_lengths(rigid.positions)[0], model.bone_lengths_m)
     assert np.allclose(rigid.positions[:, 0], loose.positions[:, 0])  # the root is kept
+    locked = generate(model, np.array([0.4, 0.6]), 2.0, out_fps=60.0)  # the legs solved again: still exact
+    assert np.allclose(bone_lengths(locked.positions), model.bone_lengths_m[None], atol=1e-9)
 
 
 def test_enforce_bone_lengths_upper_view():

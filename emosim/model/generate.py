@@ -16,6 +16,7 @@ import torch
 
 from emosim.constants import BONES, NUM_JOINTS, UPPER_BODY_BONES
 from emosim.data.clip import Clip
+from emosim.data.skeleton import bone_lengths
 from emosim.errors import ConfigError, ShapeError
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.trained import TrainedRNNPB
@@ -109,7 +110,8 @@ def generate_features(model: TrainedRNNPB, pb: np.ndarray, n_frames: int,
 
 
 def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarray | Clip | None = None,
-             out_fps: float | None = None, emotion: str | None = None, rigid: bool = True) -> Clip:
+             out_fps: float | None = None, emotion: str | None = None, rigid: bool = True,
+             foot_lock: bool = True) -> Clip:
     """A clip of `seconds` generated in closed loop from a PB.
 
     Args:
@@ -123,6 +125,11 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
         emotion: label of the returned clip (default: nearest trained emotion).
         rigid: set every bone to the training clips' mean length (the network
             predicts joints independently, so its bones stretch by a few %).
+        foot_lock: for a network with contact channels, lock the feet to them
+            (`emosim.model.footlock`; the clip carries them as `contacts`).
+            False is the path without contacts, kept for comparison: the clip
+            is the network's joints alone and carries no contacts (the
+            retargeter then detects stance on it).
     Returns:
         A Clip in the model's view, starting at the origin facing +X.
     """
@@ -134,9 +141,24 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
         emotion = model.classify(np.asarray(pb, dtype=np.float64)[None])[0][0]
     clip = model.encoder.decode(feats, emotion=emotion, behaviour=model.behaviour, subject="rnnpb",
                                 source="rnnpb")
-    if rigid and model.bone_lengths_m is not None:
-        clip = clip.replace(positions=enforce_bone_lengths(clip.positions, model.bone_lengths_m))
-    return clip.resample(out_fps) if out_fps else clip
+    if not (foot_lock and model.encoder.contacts):
+        clip = clip.replace(contacts=None)
+        if rigid and model.bone_lengths_m is not None:
+            clip = clip.replace(positions=enforce_bone_lengths(clip.positions, model.bone_lengths_m))
+        return clip.resample(out_fps) if out_fps else clip
+    from emosim.model.footlock import lock_clip
+
+    # locked at the output rate, so the bones and the planted feet are exact in what is returned
+    values = model.encoder.contact_values(feats)
+    if out_fps:
+        t_old = np.arange(clip.n_frames) / clip.fps
+        clip = clip.resample(out_fps)
+        t_new = np.arange(clip.n_frames) / clip.fps
+        values = np.stack([np.interp(t_new, t_old, v) for v in values.T], axis=1)
+    lengths = model.bone_lengths_m if model.bone_lengths_m is not None else bone_lengths(clip.positions).mean(0)
+    if rigid:
+        clip = clip.replace(positions=enforce_bone_lengths(clip.positions, lengths))
+    return lock_clip(clip, values, lengths, model.encoder.contact_floor_m)
 
 
 def pb_targets(model: TrainedRNNPB, spec: str | Sequence[float]) -> list[tuple[str, np.ndarray]]:

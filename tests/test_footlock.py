@@ -1,0 +1,137 @@
+"""Foot locking: planted feet stay put at the floor, bones stay exact, the body follows its stance feet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from emosim.constants import FOOT_INDICES, JOINT_INDEX
+from emosim.contact import skate_mps
+from emosim.data.metrics import stance_contacts
+from emosim.data.skeleton import bone_lengths
+from emosim.data.synth import synth_clip
+from emosim.errors import ConfigError, ShapeError
+from emosim.model.footlock import FootLockConfig, lock_feet, stance_flags
+
+FEET = list(FOOT_INDICES)
+FLOOR = np.array([0.07525, 0.0, 0.07525, 0.0])  # the synthetic skeleton's ankle and ball heights when flat
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return synth_clip("joy", "walk", duration_s=3.0, fps=30.0)
+
+
+def _wobble(clip, amp_m=0.04):
+    """The whole body shaken horizontally: every planted foot slides with it."""
+    t = np.arange(clip.n_frames) / clip.fps
+    shift = np.stack([amp_m * np.sin(2 * np.pi * 1.7 * t), 0.5 * amp_m * np.sin(2 * np.pi * 2.3 * t), 0 * t], 1)
+    return clip.positions + shift[:, None, :]
+
+
+def test_planted_points_stay_put_on_the_floor_with_exact_bones(walk):
+    labels = stance_contacts(walk)
+    sliding = _wobble(walk)
+    lengths = bone_lengths(walk.positions)[0]
+    assert skate_mps(sliding[:, FEET], labels, walk.fps) > 0.05
+    pos, flags = lock_feet(sliding, labels.astype(float), walk.fps, lengths, FLOOR)
+    assert np.array_equal(flags, labels)
+    assert skate_mps(pos[:, FEET], flags, walk.fps) < 1e-9
+    for p in range(4):  # in stance exactly at the floor, and never below it
+        assert np.allclose(pos[flags[:, p], FEET[p], 2], FLOOR[p], atol=1e-9) or FLOOR[p] > 0
+        assert pos[:, FEET[p], 2].min() >= FLOOR[p] - 1e-9
+    assert np.allclose(bone_lengths(pos), lengths[None], atol=1e-9)
+
+
+def test_the_body_follows_its_stance_feet(walk):
+    """A body gliding 0.3 m/s faster than its feet push it is brought back onto them; without
+    the root following, only the legs change."""
+    t = np.arange(walk.n_frames) / walk.fps
+    drifted = walk.positions + np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
+    labels = stance_contacts(walk).astype(float)
+    lengths = bone_lengths(walk.positions)[0]
+    pelvis = JOINT_INDEX["Pelvis"]
+    travel = lambda p: p[-16, pelvis, 0] - p[15, pelvis, 0]  # noqa: E731 (the middle two seconds)
+    followed, _ = lock_feet(drifted, labels, walk.fps, lengths, FLOOR)
+    assert abs(travel(followed) - travel(walk.positions)) < 0.1 < abs(travel(drifted) - travel(walk.positions))
+    kept, _ = lock_feet(drifted, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_follow=False))
+    assert np.allclose(kept[:, pelvis, :2], drifted[:, pelvis, :2])
+
+
+def test_a_stand_in_stance_throughout_keeps_both_feet_planted():
+    stand = synth_clip("anger", "stand", duration_s=2.0, fps=30.0)
+    pos, flags = lock_feet(_wobble(stand, 0.02), np.ones((stand.n_frames, 4)), stand.fps,
+                           bone_lengths(stand.positions)[0], FLOOR)
+    assert flags.all()
+    assert np.ptp(pos[:, FEET], axis=0).max() < 1e-9
+
+
+def test_stance_flags_fill_short_gaps_and_drop_short_runs():
+    col = np.array([0.9] * 5 + [0.4] + [0.9] * 5 + [0.2] * 10 + [0.9] + [0.1] * 5 + [0.6] * 4)
+    flags = stance_flags(np.repeat(col[:, None], 4, axis=1), fps=30.0)[:, 0]
+    assert flags[:11].all()  # a one-frame dip is no step
+    assert not flags[11:27].any()  # a one-frame run is flicker
+    assert flags[27:].all()  # 4 frames = 0.13 s is a stance
+    assert not stance_flags(np.repeat(col[:, None], 4, axis=1), 30.0, FootLockConfig(threshold=0.95)).any()
+
+
+def test_lift_off_rises_at_an_angle(walk):
+    """Released, a ball rises at least as far as it moves (clearance 2 on its target; the rigid foot
+    gives some of it back), where without clearance it skims the floor."""
+    labels = stance_contacts(walk)
+    lengths = bone_lengths(walk.positions)[0]
+
+    def rise_over_move(clearance):
+        pos, flags = lock_feet(_wobble(walk), labels.astype(float), walk.fps, lengths, FLOOR,
+                               FootLockConfig(clearance=clearance))
+        out = []
+        for p in (1, 3):  # the balls
+            for e in np.flatnonzero(flags[:-1, p] & ~flags[1:, p]) + 1:  # first frame after a stance
+                moved = np.linalg.norm(pos[e, FEET[p], :2] - pos[e - 1, FEET[p], :2])
+                out.append((pos[e, FEET[p], 2] - FLOOR[p]) / moved)
+        return np.array(out)
+
+    with_clearance = rise_over_move(2.0)
+    assert len(with_clearance) >= 4 and (with_clearance >= 1.0).all()
+    assert (rise_over_move(0.0) < 1.0).any()
+
+
+def test_errors_name_the_problem(walk):
+    lengths = bone_lengths(walk.positions)[0]
+    with pytest.raises(ShapeError, match="contact values"):
+        lock_feet(walk.positions, np.ones((3, 4)), walk.fps, lengths, FLOOR)
+    with pytest.raises(ConfigError, match="threshold"):
+        FootLockConfig(threshold=1.5)
+
+
+@pytest.fixture(scope="module")
+def net():
+    from emosim.model.config import fast
+    from emosim.model.train import train
+
+    torch.manual_seed(0)
+    clips = [synth_clip(e, "walk", duration_s=2.0, fps=30.0) for e in ("joy", "sadness")]
+    return train(clips, fast().with_(hidden=16, epochs=40, alpha_start=5, alpha_ramp=20, interval_prior=0.0)).model
+
+
+def test_generation_locks_to_the_network_s_channels(net):
+    from emosim.model.generate import generate
+
+    assert net.encoder.contacts
+    clip = generate(net, net.pb[0], 2.0, out_fps=60.0)
+    assert clip.contacts is not None and clip.contacts.shape == (clip.n_frames, 4) and clip.fps == 60.0
+    assert skate_mps(clip.positions[:, FEET], clip.contacts, clip.fps) < 1e-9
+    assert np.allclose(bone_lengths(clip.positions), net.bone_lengths_m[None], atol=1e-9)
+    assert (clip.positions[:, FEET, 2] >= net.encoder.contact_floor_m - 1e-9).all()
+    off = generate(net, net.pb[0], 2.0, out_fps=60.0, foot_lock=False)  # the path without contacts
+    assert off.contacts is None and not np.allclose(off.positions, clip.positions)
+
+
+def test_foot_trace_plot(tmp_path, walk):
+    from emosim.plots import plot_foot_traces
+
+    locked = walk.replace(contacts=stance_contacts(walk))
+    path = plot_foot_traces({"generated": locked, "source": walk}, tmp_path / "feet.png", title="joy walk")
+    png = (tmp_path / "feet.png").read_bytes()
+    assert path is None and png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
