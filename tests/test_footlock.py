@@ -135,3 +135,18 @@ def test_foot_trace_plot(tmp_path, walk):
     path = plot_foot_traces({"generated": locked, "source": walk}, tmp_path / "feet.png", title="joy walk")
     png = (tmp_path / "feet.png").read_bytes()
     assert path is None and png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_round_trip_recognises_what_was_generated(net):
+    """Generated from a trained PB and recognised: that PB comes back. The report's own sums agree with its rows."""
+    from emosim.model.roundtrip import round_trip_report
+
+    r = round_trip_report(net, seconds=2.0, warmup_s=0.5)
+    assert set(r["trained"]) == {"joy", "sadness"} and r["midpoints_total"] == 1
+    assert r["trained_correct_frac"] == 1.0
+    for name, t in r["trained"].items():
+        others = [np.linalg.norm(np.array(t["pb_recognised"]) - c) for n, c in zip(*net.centroids()) if n != name]
+        assert t["pb_distance"] < min(others)
+    mid = r["midpoints"]["joy+sadness"]
+    assert mid["nearer_midpoint"] == (mid["distance_to_midpoint"] < min(mid["distance_to_parents"].values()))
+    assert r["midpoints_nearer"] == int(mid["nearer_midpoint"])

@@ -49,6 +49,9 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     long = walk["closed_loop_long"]
     assert all(len(r["motion_energy_mps"]["generated_by_second"]) == 2 for r in long.values())
     assert walk["still_by_end_of_long"] == [n for n, r in long.items() if r["energy_last_second_ratio"] < 0.2]
+    rt = walk["round_trip"]
+    assert len(rt["trained"]) == 5 and rt["midpoints_total"] == 10 and 0 <= rt["midpoints_nearer"] <= 10
+    assert walk["unseen_takes"]["takes"] == [2, 3] and len(walk["unseen_takes"]["labels"]) == 10
 
 
 def test_distance_heatmap_is_written_atomically(tmp_path):
@@ -73,6 +76,7 @@ def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_p
     assert 0.0 <= report["accuracy"] <= 1.0
     gen = report["generation"]
     assert gen["content"] == "walk-back" and len(gen["midpoints"]) == 10 and len(gen["closed_loop_10s"]) == 5
+    assert gen["round_trip"]["midpoints_total"] == 10
     model, _ = load_checkpoint(tmp_path / "walk.pt")
     # the generation net saw only the chosen content: one sequence per emotion, take 1
     assert model.emotions == list(EMOTIONS) and model.takes == [1] * 5

@@ -3,7 +3,10 @@
 Case 1 (generation): one network per behaviour (stand, walk) on 26-joint clips
 of the five emotions at 120 Hz; generate each trained PB and all ten
 midpoints; measure the closed-loop error against the training clips and
-whether each midpoint's speed / head pitch / arm swing lie between its parents.
+whether each midpoint's speed / head pitch / arm swing lie between its parents;
+the round trip (each generated clip recognised: does it give back its PB?,
+`emosim.model.roundtrip`) and, in the same 26-joint view, recognition of
+unseen takes.
 
 Case 2 (personalised recognition): train on one subject's 9-joint upper body
 at 30 Hz (Kinect-like), recognise other takes of the same subject; the paper's
@@ -29,6 +32,7 @@ from emosim.model.checkpoint import save_checkpoint
 from emosim.model.config import Preset, get_preset
 from emosim.model.generate import generate, pb_targets
 from emosim.model.recognize import distance_table, recognize
+from emosim.model.roundtrip import round_trip_report
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
@@ -250,8 +254,13 @@ def _summary(model: TrainedRNNPB, result) -> dict:
 
 def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str = "s2", takes=(0, 1),
           behaviours: Sequence[str] = ("stand", "walk"), duration_s: float = 5.0, fps: float = 120.0,
-          long_seconds: float = 10.0, progress: bool = False) -> dict:
-    """Case 1 on synthetic 26-joint clips; writes checkpoints, generated clips and case1.json to out_dir."""
+          long_seconds: float = 10.0, test_takes: Sequence[int] = (2, 3), progress: bool = False) -> dict:
+    """Case 1 on synthetic 26-joint clips; writes checkpoints, generated clips and case1.json to out_dir.
+
+    Beside generation: the round trip (`round_trip_report`) and the accuracy of
+    recognising `test_takes` (unseen takes of the same subject) with the same
+    26-joint network.
+    """
     from emosim.data.synth import synth_clip
 
     preset = preset or get_preset("fast")
@@ -280,6 +289,13 @@ def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str
         entry["midpoints_between_ge2"] = int(sum(m["n_between"] >= 2 for m in mids.values()))
         entry["midpoints_failing"] = sorted(n for n, m in mids.items() if m["n_between"] < 2)
         entry["data_interval_failing"] = sorted(n for n, t in truth.items() if not t["expected_ge2"])
+        entry["round_trip"] = round_trip_report(model, seconds=duration_s)
+        if test_takes:
+            unseen = [synth_clip(e, beh, subject=subject, take=k, duration_s=duration_s, fps=fps)
+                      for e in EMOTIONS for k in test_takes]
+            rec = recognize(model, unseen)
+            entry["unseen_takes"] = {"takes": list(test_takes), "accuracy": rec.accuracy([c.emotion for c in unseen]),
+                                     "labels": rec.labels, "truth": [c.emotion for c in unseen]}
         for name, pb in pb_targets(model, "trained") + pb_targets(model, "midpoints"):
             generate(model, pb, duration_s, out_fps=fps).replace(take=0).save(out / "generated" / f"{beh}_{name}.npz")
         report["behaviours"][beh] = entry
@@ -415,9 +431,23 @@ def walk_contents_study(clips: dict[tuple[str, str], Clip], out_dir: str | os.Pa
         report["generation"] = {"content": generation_content, **_summary(res.model, res),
                                 "closed_loop_10s": closed_loop_report(res.model, gen_clips, seconds=10.0),
                                 "midpoints": mids,
-                                "midpoints_between_ge2": int(sum(m["n_between"] >= 2 for m in mids.values()))}
+                                "midpoints_between_ge2": int(sum(m["n_between"] >= 2 for m in mids.values())),
+                                "round_trip": round_trip_report(res.model, seconds=midpoint_seconds)}
     atomic_write_json(Path(out_dir) / report_name, report)
     return report
+
+
+def _round_trip_summary(r: dict) -> dict:
+    return {"round_trip_trained_correct": r["trained_correct_frac"],
+            "round_trip_trained_pb_distance": round(r["trained_pb_distance_mean"], 4),
+            "round_trip_midpoints_nearer": f"{r['midpoints_nearer']}/{r['midpoints_total']}"}
+
+
+def _takes(ap, text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(t) for t in text.split(","))
+    except ValueError:
+        ap.error(f"--test-takes {text!r}: expected comma-separated take numbers, e.g. 2,3,4")
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
@@ -434,7 +464,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--pb-init", default=None, choices=("circle", "features"),
                     help="initial PB layout (default: the preset's)")
     ap.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
-    ap.add_argument("--test-takes", default="2,3", help="case2: comma-separated takes to recognise (default 2,3)")
+    ap.add_argument("--test-takes", default="2,3", help="case1, case2: comma-separated unseen takes to recognise (default 2,3)")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads; results depend on it a little (BLAS sums in another order)")
     args = ap.parse_args(argv)
@@ -450,20 +480,18 @@ def _main(argv: Sequence[str] | None = None) -> int:
 
         torch.set_num_threads(args.threads)
     if args.case == "case1":
-        rep = case1(args.out, preset, progress=True)
-        summary = {b: {k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
-                                         "midpoints_failing", "data_interval_failing", "still_by_end_of_long")}
+        rep = case1(args.out, preset, test_takes=_takes(ap, args.test_takes), progress=True)
+        summary = {b: {**{k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
+                                            "midpoints_failing", "data_interval_failing", "still_by_end_of_long")},
+                       **_round_trip_summary(e["round_trip"]),
+                       "unseen_takes_accuracy": e.get("unseen_takes", {}).get("accuracy")}
                    for b, e in rep["behaviours"].items()}
     elif args.case == "interval-truth":
         rep = {b: interval_truth_report(b) for b in ("stand", "walk")}
         atomic_write_json(args.out / "interval_truth.json", rep)
         summary = {b: {k: r[k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")} for b, r in rep.items()}
     elif args.case == "case2":
-        try:
-            test_takes = tuple(int(t) for t in args.test_takes.split(","))
-        except ValueError:
-            ap.error(f"--test-takes {args.test_takes!r}: expected comma-separated take numbers, e.g. 2,3,4")
-        rep = case2(args.out, preset, test_takes=test_takes, progress=True)
+        rep = case2(args.out, preset, test_takes=_takes(ap, args.test_takes), progress=True)
         summary = {k: rep[k] for k in ("accuracy", "iterations_mean", "diagonal_dominant", "min_centroid_distance")}
         print((args.out / "table2.md").read_text())
     else:
@@ -473,7 +501,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         summary = {"accuracy": rep["accuracy"], "folds": [(f["held_out"], f["accuracy"]) for f in rep["folds"]]}
         if "generation" in rep:
             g = rep["generation"]
-            summary["generation"] = {"midpoints_between_ge2": g["midpoints_between_ge2"],
+            summary["generation"] = {"midpoints_between_ge2": g["midpoints_between_ge2"], **_round_trip_summary(g["round_trip"]),
                                      "speed_generated_vs_trained_mps": {
                                          k: [round(v["generated"]["speed_mps"], 3), round(v["training"]["speed_mps"], 3)]
                                          for k, v in g["closed_loop_10s"].items()}}
