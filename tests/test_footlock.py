@@ -150,3 +150,26 @@ def test_round_trip_recognises_what_was_generated(net):
     mid = r["midpoints"]["joy+sadness"]
     assert mid["nearer_midpoint"] == (mid["distance_to_midpoint"] < min(mid["distance_to_parents"].values()))
     assert r["midpoints_nearer"] == int(mid["nearer_midpoint"])
+
+
+def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
+    """Each trained PB retargeted with the contact path on and off; summaries are the means of the rows; bad input named."""
+    import json
+
+    from retarget import RetargetConfig
+
+    from emosim.model.contact_study import KEYS, _main, plausibility_study
+
+    out = tmp_path / "plaus.json"
+    rep = plausibility_study(net, points=("trained",), seconds=1.0, fps=30.0, retarget_config=RetargetConfig.fast(), out=out)
+    assert set(rep["runs"]) == {"on", "off"} and json.loads(out.read_text()) == json.loads(json.dumps(rep))
+    for run in rep["runs"].values():
+        assert set(run["clips"]) == {"joy", "sadness"} and all(set(KEYS) <= set(r) for r in run["clips"].values())
+        s = run["summary"]["trained"]
+        assert s["n"] == 2 and "midpoints" not in run["summary"]
+        skates = [r["foot_skate_cm_s_mean"] for r in run["clips"].values()]
+        assert s["foot_skate_cm_s_mean:mean"] == pytest.approx(np.mean(skates)) and s["foot_skate_cm_s_mean:max"] == max(skates)
+    with pytest.raises(ConfigError, match="points"):
+        plausibility_study(net, points=("everything",))
+    with pytest.raises(SystemExit):
+        _main(["--model", str(tmp_path / "missing.pt"), "--out", str(out)])

@@ -452,7 +452,7 @@ def _takes(ap, text: str) -> tuple[int, ...]:
 
 def _main(argv: Sequence[str] | None = None) -> int:
     """python -m emosim.model.case_studies {case1,case2,bandai,interval-truth} --out DIR [--preset fast|paper]
-    [--data DIR] [--pb-init ...] [--seed N] [--threads N]."""
+    [--data DIR] [--pb-init ...] [--seed N] [--threads N] [--contacts on|off|auto]."""
     import argparse
     import json
 
@@ -467,8 +467,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--test-takes", default="2,3", help="case1, case2: comma-separated unseen takes to recognise (default 2,3)")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads; results depend on it a little (BLAS sums in another order)")
+    ap.add_argument("--contacts", default=None, choices=("on", "off", "auto"),
+                    help="foot contact channels of the encoding (default: the preset's, auto); off is the path without them")
     args = ap.parse_args(argv)
     preset = get_preset(args.preset)
+    if args.contacts is not None:
+        preset = preset.with_(contacts=args.contacts)
     if args.pb_init is not None:
         preset = preset.with_(pb_init=args.pb_init)
     if args.seed is not None:
