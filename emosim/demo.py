@@ -343,6 +343,13 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
                     + (_figure("plausibility_walk.png", "Generated walks, per emotion") if bars else "")
                     + _html_table(key_rows))
 
+    if "walk" in nets:  # issue 13: the contact path on / off beside each other, and a foot-trace plot
+        from emosim.demo_contacts import contact_section
+
+        sections.append(timed("contact_path", lambda: contact_section(
+            out, nets["walk"], config.seconds, config.sim_fps, reports,
+            {n: c for (b, n), (c, _) in generated.items() if b == "walk"}, train_clips, rcfg, _html_table, _figure)))
+
     stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips")
     videos = []
 

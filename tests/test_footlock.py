@@ -173,3 +173,31 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
         plausibility_study(net, points=("everything",))
     with pytest.raises(SystemExit):
         _main(["--model", str(tmp_path / "missing.pt"), "--out", str(out)])
+
+
+def test_demo_contact_section_sets_both_paths_side_by_side(net, tmp_path):
+    """The demo's section: the 'on' figures are the demo's own reports, 'off' a fresh retarget without contacts."""
+    import json
+
+    from retarget import RetargetConfig, retarget
+
+    from emosim.demo import _figure, _html_table
+    from emosim.demo_contacts import CONTACT_KEYS, contact_section
+    from emosim.evaluate import ReportConfig, evaluate_reference
+    from emosim.model.generate import generate, pb_targets
+
+    rcfg = RetargetConfig.fast()
+    generated = {n: generate(net, pb, 1.0, out_fps=30.0) for n, pb in pb_targets(net, "trained")}
+    reports = [evaluate_reference(retarget(c, config=rcfg), ReportConfig(modes=(), self_collision=False), name=f"walk {n}")
+               for n, c in generated.items()]
+    train_clips = [synth_clip(e, "walk", duration_s=2.0, fps=30.0) for e in ("joy", "sadness")]
+    page = contact_section(tmp_path, net, 1.0, 30.0, reports, generated, train_clips, rcfg, _html_table, _figure)
+    rows = json.loads((tmp_path / "contact_path.json").read_text())
+    assert [r["walk"] for r in rows] == list(generated)
+    for row, rep in zip(rows, reports):
+        for col, key in CONTACT_KEYS:
+            assert row[f"{col} (on)"] == rep["reference"][key]
+    assert any(r["skate_cm_s (off)"] != r["skate_cm_s (on)"] for r in rows)
+    png = (tmp_path / "foot_traces_walk_joy.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and 'src="foot_traces_walk_joy.png"' in page and "skate_cm_s (off)" in page
+    assert (tmp_path / "contact_path.md").read_text().count("\n") == 2 + len(rows)
