@@ -342,7 +342,6 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
                     "full report: <a href=\"plausibility.md\">plausibility.md</a>, <a href=\"plausibility.json\">plausibility.json</a>.</p>"
                     + (_figure("plausibility_walk.png", "Generated walks, per emotion") if bars else "")
                     + _html_table(key_rows))
-
     if "walk" in nets:  # issue 13: the contact path on / off beside each other, and a foot-trace plot
         from emosim.demo_contacts import contact_section
 
