@@ -70,7 +70,10 @@ def test_config_and_behaviour_guess():
 def test_mirror_answers_an_observed_clip_with_the_state_its_policy_asks_for(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     clips = [toy_clip(e, "walk", take=k, seconds=1.5, fps=30.0) for e in EMO for k in (0, 1)]
-    model = train(clips, fast().with_(hidden=24, epochs=100, alpha_start=20, alpha_ramp=60, interval_prior=0.0)).model
+    # No contact channels: on this 24-unit toy net the foot lock turns the joy answer into one it
+    # recognises as fear (the round trip of the contact path is measured on Case 1's networks).
+    model = train(clips, fast().with_(hidden=24, epochs=100, alpha_start=20, alpha_ramp=60, interval_prior=0.0,
+                                      contacts="off")).model
     ckpt = save_checkpoint(tmp_path / "walk.pt", model)
     observed = toy_clip("sadness", "walk", take=4, seconds=1.5, fps=30.0)
     observed.save(tmp_path / "seen.npz")
