@@ -25,7 +25,7 @@ __all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "MIN_UPRIG
            "upright_frames"]
 
 #: Physics mode of the response (`emosim.sim.TrackConfig.mode`).
-DEFAULT_MODE = "pd"
+DEFAULT_MODE = "balance"
 
 #: How a state distribution becomes the answer's PB (`MirrorConfig.state_pb`).
 STATE_PBS: tuple[str, ...] = ("mean", "map", "sample")

@@ -53,7 +53,7 @@ def test_only_the_frames_before_a_fall_count_as_the_simulated_answer():
 
 
 def test_config_and_behaviour_guess():
-    assert DEFAULT_MODE == MirrorConfig().mode == "pd"
+    assert DEFAULT_MODE == MirrorConfig().mode == "balance"
     with pytest.raises(ConfigError, match="behaviour='run'"):
         MirrorConfig(behaviour="run")
     with pytest.raises(ConfigError, match="seconds"):
@@ -93,7 +93,7 @@ def test_mirror_answers_an_observed_clip_with_the_state_its_policy_asks_for(tmp_
     assert np.allclose(summary["response"]["pb"], state @ cents)  # the PB is the state's mixture
     assert summary["response"]["recognised"] == "joy" and summary["response"]["matches_target"]
     phys = summary["physics"]
-    assert phys["mode"] == "pd" and phys["frames_simulated"] >= 2
+    assert phys["mode"] == "balance" and phys["frames_simulated"] >= 2
     if phys["fell"]:  # recognised on the upright frames only, and not at all when they are too few
         assert phys["simulated_upright_s"] == pytest.approx(phys["time_to_fall_s"], abs=1 / 60)
     assert (phys["simulated_recognised"] is None) == (phys["simulated_upright_s"] < MIN_UPRIGHT_S)
