@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics"]
+__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics", "convex_hull"]
 
 #: A humanoid foot-box corner within 5 mm of the floor touches it.
 CONTACT_TOL_M = 0.005
@@ -116,3 +116,26 @@ def corner_contact_metrics(corners_m: np.ndarray, fps: float, support: np.ndarra
         "floating_mm_mean": float(lowest[airborne].mean() * 1000.0) if airborne.any() else 0.0,
         "floating_frac": float(airborne.mean()),
     }
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (monotone chain) of (N, 2) points."""
+    pts = np.unique(np.round(points, 9), axis=0)
+    if len(pts) < 3:
+        return pts
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[np.ndarray] = []
+    upper: list[np.ndarray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from emosim.constants import JOINT_INDEX
-from emosim.contact import touching
+from emosim.contact import convex_hull, touching
 
 __all__ = [
     "mpjpe_mm",
@@ -66,28 +66,12 @@ def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
     """Is a 2-D point inside the convex hull of (N, 2) points (N >= 3)?"""
     if points.shape[0] < 3:
         return False
-    # Monotone chain convex hull, then a same-side test on every edge.
-    pts = np.unique(points.round(9), axis=0)
-    if pts.shape[0] < 3:
-        return False
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    hull = lower[:-1] + upper[:-1]
+    hull = convex_hull(points)
     if len(hull) < 3:
         return False
-    return all(cross(hull[i], hull[(i + 1) % len(hull)], point) >= -1e-12 for i in range(len(hull)))
+    # Same side of every counter-clockwise edge.
+    edge, to_point = np.roll(hull, -1, axis=0) - hull, point[:2] - hull
+    return bool(np.all(edge[:, 0] * to_point[:, 1] - edge[:, 1] * to_point[:, 0] >= -1e-12))
 
 
 def com_support_fraction(com: np.ndarray, foot_corners: np.ndarray) -> float:

@@ -17,35 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from emosim.contact import convex_hull
 from emosim.sim.balance.reference import box_bottom_corners
 
-__all__ = ["plan_com", "convex_hull", "halfplanes"]
+__all__ = ["plan_com", "halfplanes"]
 
 _G = 9.81
 _INF = 1e30
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (monotone chain) of (N, 2) points."""
-    pts = np.unique(np.round(points, 9), axis=0)
-    if len(pts) < 3:
-        return pts
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[np.ndarray] = []
-    upper: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def halfplanes(polygon: np.ndarray, margin_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -155,7 +155,10 @@ class BalanceController:
         for k in range(nc):
             basis[3 * k:3 * k + 3, 4 * k:4 * k + 4] = self.basis
         mujoco.mj_jacSubtreeCom(m, data, self._comp, self.root)
-        mujoco.mj_subtreeVel(m, data)
+        angmom = np.zeros(3)
+        if self.config.w_angmom > 0:  # only the angular-momentum task reads it
+            mujoco.mj_subtreeVel(m, data)
+            angmom = data.subtree_angmom[self.root].copy()
         sample = ref.sample(t)
         if self.config.com_follows_feet > 0 and feet.any():
             # Where the feet really are: a foot placed off its reference footprint moves the
@@ -169,7 +172,7 @@ class BalanceController:
         sample["com"][:2] += self._com_offset
         return StepContext(m, data, ref, frame, sample, feet > 0, feet, points, bodies, landing, landing_bodies,
                            jc, jc_dot_qd, basis,
-                           data.subtree_com[self.root].copy(), self._comp @ data.qvel, data.subtree_angmom[self.root].copy())
+                           data.subtree_com[self.root].copy(), self._comp @ data.qvel, angmom)
 
     # ------------------------------------------------------------------ QP
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:

@@ -40,7 +40,8 @@ class StepContext:
         jc: (3 nc, nv) contact point Jacobians; jc_dot_qd: (3 nc,) their bias accelerations.
         basis: (3 nc, 4 nc) maps pyramid coefficients to point forces (world).
         com, com_vel: whole-body centre of mass and its velocity, world.
-        angmom: (3,) the body's angular momentum about its centre of mass, world, kg m^2/s.
+        angmom: (3,) the body's angular momentum about its centre of mass, world, kg m^2/s (zeros
+            unless the angular-momentum task is on: computing it costs a pass over the bodies).
     """
 
     model: mujoco.MjModel
