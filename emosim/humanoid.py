@@ -30,6 +30,7 @@ from emosim.errors import ConfigError, RetargetError
 
 __all__ = [
     "finite_difference_qvel",
+    "interpolate_qpos",
     "model_path",
     "load_spec",
     "load_model",
@@ -238,6 +239,28 @@ def fitted_spec(bone_scales: np.ndarray, body_pos_m: np.ndarray | None = None, s
         for i in range(model.nsite):
             spec.site(model.site(i).name).pos = site_pos_m[i]
     return spec
+
+
+def interpolate_qpos(model: mujoco.MjModel, qpos: np.ndarray, frame_pos: np.ndarray) -> np.ndarray:
+    """(N, nq) poses at fractional frame indices: linear between frames, quaternions renormalised.
+
+    Args:
+        model: the humanoid; its free and ball joints say which qpos entries are quaternions.
+        qpos: (T, nq) the poses at whole frames.
+        frame_pos: (N,) fractional frame indices in [0, T - 1] (frame 2.25 is a quarter of the
+            way from frame 2 to frame 3).
+    """
+    T = qpos.shape[0]
+    pos = np.asarray(frame_pos, dtype=np.float64)
+    i0 = np.minimum(pos.astype(int), max(T - 2, 0))
+    w = (pos - i0)[:, None]
+    out = (1 - w) * qpos[i0] + w * qpos[np.minimum(i0 + 1, T - 1)]
+    for j in range(model.njnt):
+        kind = int(model.jnt_type[j])
+        if kind in (int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)):
+            a = model.jnt_qposadr[j] + (3 if kind == int(mujoco.mjtJoint.mjJNT_FREE) else 0)
+            out[:, a:a + 4] /= np.linalg.norm(out[:, a:a + 4], axis=1, keepdims=True)
+    return out
 
 
 def finite_difference_qvel(model: mujoco.MjModel, qpos: np.ndarray, fps: float) -> np.ndarray:

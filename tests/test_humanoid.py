@@ -127,3 +127,16 @@ def test_bad_inputs_are_refused(tmp_path):
         humanoid.load_model(tmp_path / "missing.xml")
     with pytest.raises(ConfigError, match="bone scales"):
         humanoid.scaled_model(np.ones(3))
+
+
+def test_interpolate_qpos_is_linear_between_frames_with_unit_quaternions(model):
+    q = np.tile(model.qpos0, (3, 1))
+    q[:, 3:7] = [1.0, 0.0, 0.0, 0.0]
+    q[1, 3:7] = [0.0, 0.0, 0.0, 1.0]  # half a turn about z from frame 0's identity
+    q[:, 7] = [0.0, 0.4, -0.2]
+    out = humanoid.interpolate_qpos(model, q, np.array([0.0, 0.5, 1.25, 2.0]))
+    np.testing.assert_array_equal(out[[0, 3]], q[[0, 2]])  # whole frames come back exactly
+    assert out[1, 7] == pytest.approx(0.2) and out[2, 7] == pytest.approx(0.4 - 0.25 * 0.6)
+    # the plain average of the two quaternions has norm 0.71: renormalised it is a unit quaternion again
+    np.testing.assert_allclose(out[1, 3:7], [np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)])
+    np.testing.assert_allclose(np.linalg.norm(out[:, 3:7], axis=1), 1.0)

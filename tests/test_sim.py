@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from emosim.errors import ConfigError, ShapeError, SimulationError
-from emosim.sim import TrackConfig, assist_model, track, track_arrays
+from emosim.sim import MODES, TrackConfig, assist_model, track, track_arrays
+from emosim.sim.tracker import ASSIST_WELD
 
 
 @pytest.fixture(scope="module")
@@ -130,3 +132,32 @@ def test_assist_on_a_scaled_model_needs_its_spec():
         track_arrays(scaled, q, fps=120.0, config=TrackConfig(mode="assist"))  # would weld the stock humanoid
     roll = track_arrays(scaled, q, fps=120.0, config=TrackConfig(mode="assist"), spec=spec)
     assert roll.stop_reason == "completed"
+
+
+def _model_arrays(model) -> dict[str, np.ndarray]:
+    """Every numeric array of an MjModel (gains, equality data, masses, ...), copied."""
+    return {k: np.array(getattr(model, k)) for k in dir(model)
+            if not k.startswith("_") and isinstance(getattr(model, k), np.ndarray)}
+
+
+@pytest.mark.parametrize("mode, given", [(m, "plain") for m in MODES] + [("assist", "variant"), ("balance", "variant")])
+def test_the_callers_model_is_unchanged_by_a_rollout(mode, given):
+    """Every mode simulates a copy: the model given, even one with the assist weld or motors, keeps every value."""
+    from emosim.humanoid import load_model
+    from emosim.sim.balance import balance_model
+
+    model = {"assist": assist_model, "balance": balance_model}[mode]() if given == "variant" else load_model()
+    before = _model_arrays(model)
+    q = _gliding(model, 24)
+    q[:, 7:] += 0.2 * np.sin(np.arange(24) / 5.0)[:, None]
+    roll = track_arrays(model, q, fps=120.0, config=TrackConfig(mode=mode, stop_on_fall=False))
+    assert roll.n_frames == 24
+    after = _model_arrays(model)
+    assert before.keys() == after.keys()
+    changed = [k for k in before if not np.array_equal(before[k], after[k], equal_nan=True)]
+    assert changed == [], f"{mode} on a {given} model changed {changed}"
+    if mode == "assist" and given == "variant":
+        # The rollout sets its own weld gains (TrackConfig.assist_freq_hz), which differ from the model's:
+        # had it written them into the model given, the check above would have seen it.
+        weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, ASSIST_WELD)
+        assert model.eq_solref[weld, 0] != pytest.approx(1.0 / (2 * np.pi * TrackConfig().assist_freq_hz))

@@ -9,7 +9,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from emosim.humanoid import finite_difference_qvel
+from emosim.humanoid import finite_difference_qvel, interpolate_qpos
 
 from emosim.constants import EMOTIONS, JOINT_INDEX
 from emosim.envs.base import HumanoidEnvBase, fix_action
@@ -37,15 +37,7 @@ def resample_qpos(model, qpos: np.ndarray, fps: float, new_fps: float) -> np.nda
     """Linear interpolation of a qpos sequence in time (free-joint quaternions renormalised)."""
     T = qpos.shape[0]
     t_new = np.arange(int(np.floor((T - 1) / fps * new_fps + 1e-9)) + 1) / new_fps
-    pos = np.clip(t_new * fps, 0, T - 1)
-    i0 = np.minimum(pos.astype(int), T - 2) if T > 1 else np.zeros(len(pos), int)
-    w = (pos - i0)[:, None]
-    out = (1 - w) * qpos[i0] + w * qpos[np.minimum(i0 + 1, T - 1)]
-    for j in range(model.njnt):
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            a = model.jnt_qposadr[j] + 3
-            out[:, a:a + 4] /= np.linalg.norm(out[:, a:a + 4], axis=1, keepdims=True)
-    return out
+    return interpolate_qpos(model, qpos, np.clip(t_new * fps, 0, T - 1))
 
 
 class TrackEnv(HumanoidEnvBase, gym.Env):

@@ -21,7 +21,7 @@ import numpy as np
 
 from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS, NUM_JOINTS
 from emosim.errors import ShapeError, SimulationError
-from emosim.humanoid import finite_difference_qvel
+from emosim.humanoid import finite_difference_qvel, interpolate_qpos
 from emosim.sim.config import TrackConfig
 from emosim.sim.rollout import Rollout, per_frame_error_mm
 
@@ -183,7 +183,7 @@ class _Physics:
     and `wrench()` (the residual wrench to record).
     """
 
-    def __init__(self, model, qpos_ref, qvel_ref, fps, config: TrackConfig):
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config: TrackConfig, contacts=None):
         self.model, self.qpos_ref, self.qvel_ref, self.fps, self.config = model, qpos_ref, qvel_ref, fps, config
         self.data = mujoco.MjData(model)
         self.dt = model.opt.timestep
@@ -257,15 +257,14 @@ class _Physics:
 class _PD(_Physics):
     """Position servos on the reference angles, interpolated per physics step."""
 
-    def __init__(self, model, qpos_ref, qvel_ref, fps, config):
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts=None):
         super().__init__(model, qpos_ref, qvel_ref, fps, config)
         self.act_qadr = model.jnt_qposadr[model.actuator_trnid[:, 0]]
         T = qpos_ref.shape[0]
         n_steps = int(round((T - 1) / fps / self.dt))
-        pos = np.clip(np.arange(n_steps) * self.dt * fps, 0, T - 1 - 1e-9)
-        self.i0 = pos.astype(int)
-        self.w = (pos - self.i0)[:, None]
-        self.ctrl_steps = (1 - self.w) * qpos_ref[self.i0][:, self.act_qadr] + self.w * qpos_ref[self.i0 + 1][:, self.act_qadr]
+        #: (n_steps, nq) the reference pose at every physics step
+        self.qpos_steps = interpolate_qpos(model, qpos_ref, np.clip(np.arange(n_steps) * self.dt * fps, 0, T - 1 - 1e-9))
+        self.ctrl_steps = self.qpos_steps[:, self.act_qadr]
 
     def initial_state(self) -> None:
         self.data.ctrl[:] = self.qpos_ref[0, self.act_qadr]
@@ -278,7 +277,7 @@ class _PD(_Physics):
 class _Assist(_PD):
     """PD plus a soft weld of the pelvis to the reference root pose (its force is recorded)."""
 
-    def __init__(self, model, qpos_ref, qvel_ref, fps, config):
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts=None):
         super().__init__(model, qpos_ref, qvel_ref, fps, config)
         self.weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, ASSIST_WELD)
         self.mocap = model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY)]
@@ -287,10 +286,7 @@ class _Assist(_PD):
         model.eq_data[self.weld, :] = 0.0
         model.eq_data[self.weld, 6] = 1.0  # relative pose: identity quaternion
         model.eq_data[self.weld, 10] = 1.0  # torquescale
-        w = self.w
-        self.pos_steps = (1 - w) * qpos_ref[self.i0, :3] + w * qpos_ref[self.i0 + 1, :3]
-        quat = (1 - w) * qpos_ref[self.i0, 3:7] + w * qpos_ref[self.i0 + 1, 3:7]
-        self.quat_steps = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        self.pos_steps, self.quat_steps = self.qpos_steps[:, :3], self.qpos_steps[:, 3:7]
 
     def initial_state(self) -> None:
         self.data.eq_active[self.weld] = 1
@@ -318,7 +314,7 @@ class _Assist(_PD):
 class _Balance(_Physics):
     """The inverse-dynamics balance controller on the motor-driven variant of the humanoid."""
 
-    def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts):
+    def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts=None):
         from emosim.sim.balance import BalanceController, ControlReference
 
         super().__init__(model, qpos_ref, qvel_ref, fps, config)
@@ -346,15 +342,34 @@ class _Balance(_Physics):
         self.qp_seconds = self.controller.solve_seconds
 
 
+#: The physics modes (TrackConfig.mode): each one's setup and per-step control.
+_PHYSICS: dict[str, type[_Physics]] = {"pd": _PD, "assist": _Assist, "balance": _Balance}
+
+
 def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray | None = None,
                  config: TrackConfig = TrackConfig(), spec=None, contacts: np.ndarray | None = None) -> Rollout:
     """`track` on plain arrays: qpos_ref (T, nq) at `fps`, optional qvel_ref (T, nv) and stance flags (T, 4).
 
     `spec` (the model's MjSpec) builds the assist and balance variants of the humanoid (default
-    assets/humanoid.xml; a scaled or fitted model needs its own spec). `model` itself is never
-    modified.
+    assets/humanoid.xml; a scaled or fitted model needs its own spec). Every mode simulates a
+    copy: `model` itself is never modified.
     """
     start_wall = time.perf_counter()
+    qpos_ref, qvel_ref = _checked_reference(model, qpos_ref, fps, qvel_ref)
+    sim_model = _simulation_model(model, config.mode, spec)
+    record = _Recorder(sim_model)
+    if config.mode == "kinematic":
+        _play_kinematic(sim_model, qpos_ref, qvel_ref, record)
+        outcome, physics = (0, False, None, "completed"), None
+    else:
+        physics = _PHYSICS[config.mode](sim_model, qpos_ref, qvel_ref, fps, config, contacts)
+        physics.initial_state()
+        outcome = physics.run(record)
+    return _rollout(sim_model, qpos_ref, fps, config, record, outcome, physics, time.perf_counter() - start_wall)
+
+
+def _checked_reference(model, qpos_ref, fps: float, qvel_ref) -> tuple[np.ndarray, np.ndarray]:
+    """qpos_ref (T, nq) and qvel_ref (T, nv) as float64, checked; qvel by finite differences when None."""
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     if qpos_ref.ndim != 2 or qpos_ref.shape[1] != model.nq or qpos_ref.shape[0] < 2:
         raise ShapeError("reference qpos", f"(T >= 2, {model.nq})", qpos_ref.shape)
@@ -366,12 +381,14 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
     qvel_ref = finite_difference_qvel(model, qpos_ref, fps) if qvel_ref is None else np.asarray(qvel_ref, dtype=np.float64)
     if qvel_ref.shape != (T, model.nv):
         raise ShapeError("reference qvel", f"({T}, {model.nv})", qvel_ref.shape)
+    return qpos_ref, qvel_ref
 
-    mode = config.mode
-    plain = model
+
+def _simulation_model(model, mode: str, spec):
+    """The model a mode simulates, never `model` itself: a copy, or the assist / balance variant built from `spec`."""
     if mode == "assist":
-        sim_model = model if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY) >= 0 else assist_model(spec)
-        sim_model = _copy_model(sim_model) if sim_model is model else sim_model
+        has_weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY) >= 0
+        sim_model = _copy_model(model) if has_weld else assist_model(spec)
     elif mode == "balance":
         from emosim.sim.balance import balance_model, is_balance_model
 
@@ -380,39 +397,37 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
         sim_model = _copy_model(model)
     # Without a spec the variants are built on the stock humanoid: a scaled or fitted model has the
     # same nq/nv but other bodies, so compare what was built with what was given.
-    if not same_humanoid(plain, sim_model):
-        raise SimulationError(f"{mode} mode: the model given is not the one its spec builds (nq {plain.nq} vs "
+    if not same_humanoid(model, sim_model):
+        raise SimulationError(f"{mode} mode: the model given is not the one its spec builds (nq {model.nq} vs "
                               f"{sim_model.nq}, or other body masses/offsets): pass the spec the reference was made "
                               "with (Reference.spec())")
+    return sim_model
 
-    record = _Recorder(sim_model)
-    steps, fell, time_to_fall, reason, qp_failures, qp_seconds = 0, False, None, "completed", 0, 0.0
-    if mode == "kinematic":
-        data = mujoco.MjData(sim_model)
-        for k in range(T):
-            data.qpos[:] = qpos_ref[k]
-            data.qvel[:] = qvel_ref[k]
-            mujoco.mj_forward(sim_model, data)
-            record(data)
-    else:
-        if mode == "balance":
-            physics = _Balance(sim_model, qpos_ref, qvel_ref, fps, config, contacts)
-        else:
-            physics = (_Assist if mode == "assist" else _PD)(sim_model, qpos_ref, qvel_ref, fps, config)
-        physics.initial_state()
-        steps, fell, time_to_fall, reason = physics.run(record)
-        qp_failures, qp_seconds = physics.qp_failures, physics.qp_seconds
 
+def _play_kinematic(model, qpos_ref: np.ndarray, qvel_ref: np.ndarray, record: _Recorder) -> None:
+    """Kinematic playback: every reference frame set and recorded, no physics."""
+    data = mujoco.MjData(model)
+    for k in range(qpos_ref.shape[0]):
+        data.qpos[:] = qpos_ref[k]
+        data.qvel[:] = qvel_ref[k]
+        mujoco.mj_forward(model, data)
+        record(data)
+
+
+def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, record: _Recorder,
+             outcome: tuple[int, bool, float | None, str], physics: _Physics | None, wall_time_s: float) -> Rollout:
+    """The Rollout of a recorded run: arrays, the reference's keypoints, and the outcome (lost tracking judged here)."""
+    steps, fell, time_to_fall, reason = outcome
     K = len(record)
     keypoints = record.array("kp")
     keypoints_ref = reference_keypoints(sim_model, qpos_ref[:K])
-    if reason == "completed" and mode != "kinematic":
+    if reason == "completed" and config.mode != "kinematic":
         lost = tracking_outcome(keypoints, keypoints_ref, fps, config.tracking_threshold_mm, config.tracking_window_s)
         if lost is not None:
             reason = f"lost tracking at {lost:.2f} s"
     mass = float(sim_model.body_subtreemass[0])
     return Rollout(
-        mode=mode,
+        mode=config.mode,
         fps=float(fps),
         qpos=record.array("qpos"),
         qvel=record.array("qvel"),
@@ -432,9 +447,9 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
         time_to_fall_s=time_to_fall,
         stop_reason=reason,
         physics_steps=steps,
-        wall_time_s=time.perf_counter() - start_wall,
-        qp_failures=qp_failures,
-        qp_seconds=qp_seconds,
+        wall_time_s=wall_time_s,
+        qp_failures=physics.qp_failures if physics is not None else 0,
+        qp_seconds=physics.qp_seconds if physics is not None else 0.0,
         tracking_threshold_mm=config.tracking_threshold_mm,
         tracking_window_s=config.tracking_window_s,
     )
