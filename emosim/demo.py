@@ -212,9 +212,9 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
 
     from emosim.evaluate import ReportConfig, evaluate_reference, report_markdown
     from emosim.model import generate, get_preset, pb_targets, recognize
-    from emosim.model.case_studies import plot_distance_table, plot_pb_space, table_csv, table_markdown
+    from emosim.model.case_studies import table_csv, table_markdown
     from emosim.model.recognize import distance_table
-    from emosim.plots import plot_feature_bars, plot_skeleton_strip
+    from emosim.plots import plot_distance_table, plot_feature_bars, plot_pb_space, plot_skeleton_strip
     from emosim.render import GridCell, render_grid, render_video
     from emosim.sim import TrackConfig, model_and_spec
 

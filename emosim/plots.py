@@ -1,7 +1,8 @@
-"""Static figures (matplotlib, Agg, written atomically): skeleton strips, bar charts, foot traces and the posterior's figures."""
+"""Static figures (matplotlib, Agg, written atomically): skeleton strips, bar charts, foot traces, PB space, Table 2 and the posterior's figures."""
 
 from __future__ import annotations
 
+import itertools
 import os
 from typing import Sequence
 
@@ -12,7 +13,7 @@ from emosim.data.clip import Clip
 from emosim.io import atomic_path
 
 __all__ = ["plot_skeleton_strip", "plot_feature_bars", "plot_foot_traces", "plot_reliability", "plot_posterior_stream",
-           "plot_pb_posterior"]
+           "plot_pb_posterior", "plot_distance_table", "plot_pb_space"]
 
 
 def _pyplot():
@@ -61,10 +62,7 @@ def plot_skeleton_strip(clips: Sequence[Clip], path: str | os.PathLike, frames_p
         ax.set_xticks([])
         label = titles[row] if titles else f"{clip.emotion} {clip.behaviour}"
         ax.set_ylabel(label, rotation=0, ha="right", va="center")
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    _save_png(plt, fig, path, dpi=90)
 
 
 def plot_feature_bars(table: dict[str, dict[str, float]], path: str | os.PathLike, title: str = "") -> None:
@@ -79,10 +77,7 @@ def plot_feature_bars(table: dict[str, dict[str, float]], path: str | os.PathLik
         ax.tick_params(axis="x", labelrotation=45, labelsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    _save_png(plt, fig, path, dpi=90)
 
 
 def plot_reliability(bins: Sequence[dict], path: str | os.PathLike, title: str = "",
@@ -228,7 +223,60 @@ def plot_foot_traces(clips: dict[str, Clip], path: str | os.PathLike, title: str
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=7, loc="upper left")
     fig.suptitle(title or "foot points over time (thick: in stance)", fontsize=10)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    _save_png(plt, fig, path, dpi=90)
+
+
+def plot_distance_table(names: Sequence[str], table: np.ndarray, path: str | os.PathLike, title: str = "") -> None:
+    """Heatmap PNG of Table 2, the PB distances (rows: trained emotion, columns: recognised emotion)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(4.8, 4.0))
+    im = ax.imshow(table, cmap="viridis_r")
+    ax.set_xticks(range(len(names)), names, rotation=45)
+    ax.set_yticks(range(len(names)), names)
+    ax.set_xlabel("recognised")
+    ax.set_ylabel("trained")
+    mid = np.nanmean(table)
+    for i, j in itertools.product(range(len(names)), repeat=2):
+        ax.text(j, i, f"{table[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                color="k" if table[i, j] < mid else "w")
+    fig.colorbar(im, ax=ax, label="PB distance")
+    if title:
+        ax.set_title(title, fontsize=9)
+    _save_png(plt, fig, path)
+
+
+def plot_pb_space(model, path: str | os.PathLike, recognised: np.ndarray | None = None,
+                  recognised_labels: Sequence[str] | None = None,
+                  trajectories: Sequence[np.ndarray] | None = None) -> None:
+    """PB-space figure (first two PB units): trained PBs, midpoints, recognised PBs, streaming trajectories.
+
+    Args:
+        model: the `TrainedRNNPB` (its trained PBs, emotions and midpoints).
+        path: output PNG.
+        recognised: (M, P) recognised PBs, coloured by `recognised_labels`.
+        trajectories: streaming recognition's PB paths, each (T, P).
+    """
+    from emosim.model.generate import pb_targets
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    names = model.emotion_names
+    colour = {n: f"C{i}" for i, n in enumerate(names)}
+    for e, p in zip(model.emotions, model.pb):
+        ax.scatter(p[0], p[1], c=colour[e], marker="o", s=60, edgecolors="k")
+    for name, p in pb_targets(model, "midpoints"):
+        ax.scatter(p[0], p[1], c="0.5", marker="x", s=25)
+    if recognised is not None:
+        for lab, p in zip(recognised_labels or [None] * len(recognised), recognised):
+            ax.scatter(p[0], p[1], c=colour.get(lab, "k"), marker="^", s=30, alpha=0.7)
+    for tr in trajectories or []:
+        ax.plot(tr[:, 0], tr[:, 1], "-", lw=0.8, color="k", alpha=0.6)
+    for n in names:
+        ax.scatter([], [], c=colour[n], label=n)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("PB 1")
+    ax.set_ylabel("PB 2")
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title("o trained  x midpoints  ^ recognised  - streaming", fontsize=8)
+    _save_png(plt, fig, path)

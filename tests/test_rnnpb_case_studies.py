@@ -7,8 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from emosim.model.case_studies import case1, case2, plot_distance_table, table_csv, table_markdown
+from emosim.model.case_studies import (MIDPOINT_FEATURES, case1_generation, case2_recognition, features_between, table_csv,
+                                       table_markdown)
 from emosim.model.config import fast
+from emosim.plots import plot_distance_table
 
 
 def test_table_formats():
@@ -23,7 +25,7 @@ def test_table_formats():
 def test_case2_writes_table_figures_and_report(tmp_path, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     tiny = fast().with_(hidden=8, epochs=5, max_iterations=5, stream_window=10)
-    report = case2(tmp_path, preset=tiny, duration_s=1.0)
+    report = case2_recognition(tmp_path, preset=tiny, duration_s=1.0)
     for name in ("table2.csv", "table2.md", "table2.png", "pb_space.png", "case2.json", "case2_stand.pt"):
         assert (tmp_path / name).is_file(), name
     saved = json.loads((tmp_path / "case2.json").read_text())
@@ -35,10 +37,14 @@ def test_case2_writes_table_figures_and_report(tmp_path, monkeypatch):
 def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     tiny = fast().with_(hidden=8, epochs=3)
-    report = case1(tmp_path, preset=tiny, behaviours=("walk",), duration_s=1.0, long_seconds=2.0)
+    report = case1_generation(tmp_path, preset=tiny, behaviours=("walk",), duration_s=1.0, long_seconds=2.0)
     walk = report["behaviours"]["walk"]
     assert len(walk["midpoints"]) == 10 and len(walk["closed_loop"]) == 5
-    assert all(m["n_between"] in (0, 1, 2, 3) for m in walk["midpoints"].values())
+    for name, m in walk["midpoints"].items():
+        # "between" is the midpoint's features against its two parents', and n_between counts it
+        a, b = name.split("+")
+        assert m["between"] == features_between(m["features"], m["parents"][a], m["parents"][b], 0.05), name
+        assert m["n_between"] == sum(m["between"].values()) and list(m["features"]) == list(MIDPOINT_FEATURES)
     assert walk["midpoints_failing"] == sorted(n for n, m in walk["midpoints"].items() if m["n_between"] < 2)
     assert walk["midpoints_between_ge2"] == 10 - len(walk["midpoints_failing"])
     # beside each midpoint, the same check on the data's own blend of the two emotions
@@ -54,9 +60,26 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     assert walk["unseen_takes"]["takes"] == [2, 3] and len(walk["unseen_takes"]["labels"]) == 10
 
 
-def test_distance_heatmap_is_written_atomically(tmp_path):
-    plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), tmp_path / "t.png")
-    assert [p.name for p in tmp_path.iterdir()] == ["t.png"]
+def test_distance_heatmap_is_written_atomically(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    path = tmp_path / "t.png"
+    path.write_bytes(b"the previous figure")
+    real_savefig = Figure.savefig
+
+    def crash(self, fname, *args, **kwargs):
+        with open(fname, "wb") as f:
+            f.write(b"half a PNG")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Figure, "savefig", crash)
+    with pytest.raises(OSError, match="disk full"):
+        plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
+    # a crash mid-write leaves the old file whole and no temporary beside it
+    assert path.read_bytes() == b"the previous figure" and [p.name for p in tmp_path.iterdir()] == ["t.png"]
+    monkeypatch.setattr(Figure, "savefig", real_savefig)
+    plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and [p.name for p in tmp_path.iterdir()] == ["t.png"]
 
 
 def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_path, monkeypatch):
@@ -73,7 +96,8 @@ def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_p
     report = walk_contents_study(clips, tmp_path, preset=tiny, generation_content="walk-back", midpoint_seconds=1.0)
     assert [f["held_out"] for f in report["folds"]] == ["walk", "walk-back"]
     assert report["n_recognised"] == 10 and all(f["truth"] == list(EMOTIONS) for f in report["folds"])
-    assert 0.0 <= report["accuracy"] <= 1.0
+    n_correct = sum(label == truth for f in report["folds"] for label, truth in zip(f["labels"], f["truth"]))
+    assert report["accuracy"] == n_correct / 10
     gen = report["generation"]
     assert gen["content"] == "walk-back" and len(gen["midpoints"]) == 10 and len(gen["closed_loop_10s"]) == 5
     assert gen["round_trip"]["midpoints_total"] == 10
@@ -83,20 +107,46 @@ def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_p
     assert json.loads((tmp_path / "study.json").read_text())["accuracy"] == report["accuracy"]
 
 
-def test_case_bandai_names_the_folder_without_files(tmp_path):
-    import pytest
-
+def test_bandai_walk_study_names_the_folder_without_files(tmp_path):
     from emosim.errors import DataError
-    from emosim.model.case_studies import case_bandai
+    from emosim.model.case_studies import bandai_walk_study
 
     with pytest.raises(DataError, match=str(tmp_path)):
-        case_bandai(tmp_path, tmp_path / "out")
+        bandai_walk_study(tmp_path, tmp_path / "out")
 
 
-def test_case_studies_cli_refuses_a_bad_thread_count(tmp_path, capsys):
-    from emosim.model.case_studies import _main
+def test_experiment_cli_refuses_a_bad_thread_count(tmp_path, capsys):
+    from emosim.cli.main import main
 
     with pytest.raises(SystemExit) as exc:
-        _main(["case1", "--out", str(tmp_path), "--threads", "0"])
-    assert exc.value.code == 2 and "--threads 0: expected a positive count" in capsys.readouterr().err
+        main(["experiment", "case1", "--out", str(tmp_path), "--threads", "0"])
+    assert exc.value.code == 2 and "--threads: 0: expected a positive count" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_experiment_cli_bandai_without_walks_is_a_one_line_error(tmp_path, capsys):
+    from emosim.cli.main import main
+
+    assert main(["experiment", "bandai", "--data", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("emosim experiment: error: ") and str(tmp_path) in err[0]
+
+
+def test_experiment_cli_interval_truth_writes_its_report(tmp_path, capsys, monkeypatch):
+    from emosim.cli.main import main
+    from emosim.model import case_studies
+
+    calls = []
+    real = case_studies.interval_truth_report
+
+    def short(behaviour):
+        calls.append(behaviour)
+        return real(behaviour, takes=(0,), duration_s=1.0, fps=30.0)
+
+    monkeypatch.setattr(case_studies, "interval_truth_report", short)
+    assert main(["experiment", "interval-truth", "--out", str(tmp_path)]) == 0
+    saved = json.loads((tmp_path / "interval_truth.json").read_text())
+    assert calls == ["stand", "walk"] and sorted(saved) == ["stand", "walk"]
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["walk"] == {k: saved["walk"][k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")}
+    assert saved["walk"]["takes_total"] == 10  # one take of each of the ten pairs

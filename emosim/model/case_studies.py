@@ -27,7 +27,7 @@ import numpy as np
 from emosim.constants import EMOTIONS, ROOT_JOINT, view_index
 from emosim.data.clip import Clip
 from emosim.data.metrics import emotion_features, motion_energy_mps
-from emosim.io import atomic_path, atomic_write_json, atomic_write_text
+from emosim.io import atomic_write_json, atomic_write_text
 from emosim.model.checkpoint import save_checkpoint
 from emosim.model.config import Preset, get_preset
 from emosim.model.generate import generate, pb_targets
@@ -35,10 +35,11 @@ from emosim.model.recognize import distance_table, recognize
 from emosim.model.roundtrip import round_trip_report
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
+from emosim.plots import plot_distance_table, plot_pb_space
 
-__all__ = ["case1", "case2", "case_bandai", "walk_contents_study", "BANDAI_WALKS", "closed_loop_report", "midpoint_report",
-           "interval_truth_report", "table_markdown", "table_csv",
-           "plot_distance_table", "plot_pb_space", "MIDPOINT_FEATURES"]
+__all__ = ["case1_generation", "case2_recognition", "bandai_walk_study", "walk_contents_study", "BANDAI_WALKS",
+           "closed_loop_report", "midpoint_report", "interval_truth_report", "features_between", "table_markdown",
+           "table_csv", "MIDPOINT_FEATURES"]
 
 MIDPOINT_FEATURES: tuple[str, ...] = ("speed_mps", "head_pitch_deg", "arm_swing_m")
 
@@ -112,7 +113,7 @@ def midpoint_report(model: TrainedRNNPB, seconds: float, out_fps: float | None =
     for (name, pb) in pb_targets(model, "midpoints"):
         a, b = name.split("+")
         fm, gen = features(pb, None)
-        between = _between(fm, feats[a], feats[b], tol)
+        between = features_between(fm, feats[a], feats[b], tol)
         out[name] = {"pb": pb.tolist(), "features": {k: fm[k] for k in MIDPOINT_FEATURES},
                      "parents": {a: {k: feats[a][k] for k in MIDPOINT_FEATURES},
                                  b: {k: feats[b][k] for k in MIDPOINT_FEATURES}},
@@ -121,7 +122,7 @@ def midpoint_report(model: TrainedRNNPB, seconds: float, out_fps: float | None =
     return out
 
 
-def _between(mid: dict, a: dict, b: dict, tol: float) -> dict[str, bool]:
+def features_between(mid: dict, a: dict, b: dict, tol: float) -> dict[str, bool]:
     """Per feature: does `mid` lie in [min, max] of `a` and `b`, widened by `tol` times their difference?"""
     out = {}
     for k in MIDPOINT_FEATURES:
@@ -154,8 +155,8 @@ def interval_truth_report(behaviour: str, takes: Sequence[int] = tuple(range(10)
     for a, b in itertools.combinations(EMOTIONS, 2):
         mid = [emotion_features(synth_blend_clip(a, b, behaviour, subject=subject, take=k, duration_s=duration_s, fps=fps))
                for k in takes]
-        per_take = [int(sum(_between(m, pa, pb, tol).values()) >= 2) for m, pa, pb in zip(mid, par[a], par[b])]
-        expected = _between(mean(mid), mean(par[a]), mean(par[b]), tol)
+        per_take = [int(sum(features_between(m, pa, pb, tol).values()) >= 2) for m, pa, pb in zip(mid, par[a], par[b])]
+        expected = features_between(mean(mid), mean(par[a]), mean(par[b]), tol)
         pairs[f"{a}+{b}"] = {"takes_between_ge2": int(sum(per_take)), "expected_between": expected,
                              "expected_ge2": bool(sum(expected.values()) >= 2), "expected_features": mean(mid),
                              "expected_parents": {a: mean(par[a]), b: mean(par[b])}}
@@ -184,75 +185,13 @@ def table_csv(names: Sequence[str], table: np.ndarray) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_distance_table(names: Sequence[str], table: np.ndarray, path: str | os.PathLike, title: str = "") -> None:
-    """Heatmap PNG of Table 2 (atomic write)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(4.8, 4.0))
-    im = ax.imshow(table, cmap="viridis_r")
-    ax.set_xticks(range(len(names)), names, rotation=45)
-    ax.set_yticks(range(len(names)), names)
-    ax.set_xlabel("recognised")
-    ax.set_ylabel("trained")
-    mid = np.nanmean(table)
-    for i, j in itertools.product(range(len(names)), repeat=2):
-        ax.text(j, i, f"{table[i, j]:.2f}", ha="center", va="center", fontsize=7,
-                color="k" if table[i, j] < mid else "w")
-    fig.colorbar(im, ax=ax, label="PB distance")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-
-
-def plot_pb_space(model: TrainedRNNPB, path: str | os.PathLike, recognised: np.ndarray | None = None,
-                  recognised_labels: Sequence[str] | None = None,
-                  trajectories: Sequence[np.ndarray] | None = None) -> None:
-    """PB-space figure (first two PB units): trained PBs, midpoints, recognised PBs, streaming trajectories."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5, 5))
-    names = model.emotion_names
-    colour = {n: f"C{i}" for i, n in enumerate(names)}
-    for e, p in zip(model.emotions, model.pb):
-        ax.scatter(p[0], p[1], c=colour[e], marker="o", s=60, edgecolors="k")
-    for name, p in pb_targets(model, "midpoints"):
-        ax.scatter(p[0], p[1], c="0.5", marker="x", s=25)
-    if recognised is not None:
-        for lab, p in zip(recognised_labels or [None] * len(recognised), recognised):
-            ax.scatter(p[0], p[1], c=colour.get(lab, "k"), marker="^", s=30, alpha=0.7)
-    for tr in trajectories or []:
-        ax.plot(tr[:, 0], tr[:, 1], "-", lw=0.8, color="k", alpha=0.6)
-    for n in names:
-        ax.scatter([], [], c=colour[n], label=n)
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1)
-    ax.set_xlabel("PB 1")
-    ax.set_ylabel("PB 2")
-    ax.legend(fontsize=7, loc="best")
-    ax.set_title("o trained  x midpoints  ^ recognised  - streaming", fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-
-
 def _summary(model: TrainedRNNPB, result) -> dict:
     return {"train_seconds": result.seconds, "final_loss": result.final_loss, "epochs": result.state.epoch,
             "min_pb_distance": model.min_pb_distance(), "min_centroid_distance": model.min_centroid_distance(),
             "trained_pb": {n: c.tolist() for n, c in zip(*model.centroids())}}
 
 
-def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str = "s2", takes=(0, 1),
+def case1_generation(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str = "s2", takes=(0, 1),
           behaviours: Sequence[str] = ("stand", "walk"), duration_s: float = 5.0, fps: float = 120.0,
           long_seconds: float = 10.0, test_takes: Sequence[int] = (2, 3), progress: bool = False) -> dict:
     """Case 1 on synthetic 26-joint clips; writes checkpoints, generated clips and case1.json to out_dir.
@@ -303,7 +242,7 @@ def case1(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str
     return report
 
 
-def case2(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str = "s2", train_takes=(0, 1),
+def case2_recognition(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str = "s2", train_takes=(0, 1),
           test_takes=(2, 3), behaviour: str = "stand", duration_s: float = 5.0, stream: bool = True,
           progress: bool = False) -> dict:
     """Case 2 on synthetic Kinect-like clips; writes the model, Table 2 (csv/md/png), PB plot and case2.json."""
@@ -358,7 +297,7 @@ def case2(out_dir: str | os.PathLike, preset: Preset | None = None, subject: str
 BANDAI_WALKS: tuple[str, ...] = ("walk", "walk-left", "walk-right", "walk-back")
 
 
-def case_bandai(data_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: Preset | None = None,
+def bandai_walk_study(data_dir: str | os.PathLike, out_dir: str | os.PathLike, preset: Preset | None = None,
                 contents: Sequence[str] = BANDAI_WALKS, progress: bool = False) -> dict:
     """The Case 1 / Case 2 pipeline on the real Bandai walks (one take per content and style).
 
@@ -435,83 +374,3 @@ def walk_contents_study(clips: dict[tuple[str, str], Clip], out_dir: str | os.Pa
                                 "round_trip": round_trip_report(res.model, seconds=midpoint_seconds)}
     atomic_write_json(Path(out_dir) / report_name, report)
     return report
-
-
-def _round_trip_summary(r: dict) -> dict:
-    return {"round_trip_trained_correct": r["trained_correct_frac"],
-            "round_trip_trained_pb_distance": round(r["trained_pb_distance_mean"], 4),
-            "round_trip_midpoints_nearer": f"{r['midpoints_nearer']}/{r['midpoints_total']}"}
-
-
-def _takes(ap, text: str) -> tuple[int, ...]:
-    try:
-        return tuple(int(t) for t in text.split(","))
-    except ValueError:
-        ap.error(f"--test-takes {text!r}: expected comma-separated take numbers, e.g. 2,3,4")
-
-
-def _main(argv: Sequence[str] | None = None) -> int:
-    """python -m emosim.model.case_studies {case1,case2,bandai,interval-truth} --out DIR [--preset fast|paper]
-    [--data DIR] [--pb-init ...] [--seed N] [--threads N] [--contacts on|off|auto]."""
-    import argparse
-    import json
-
-    ap = argparse.ArgumentParser(prog="python -m emosim.model.case_studies", description=__doc__.splitlines()[0])
-    ap.add_argument("case", choices=("case1", "case2", "bandai", "interval-truth"))
-    ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--preset", default="fast", choices=("fast", "paper"))
-    ap.add_argument("--data", type=Path, default=None, help="Bandai data folder (case 'bandai')")
-    ap.add_argument("--pb-init", default=None, choices=("circle", "features"),
-                    help="initial PB layout (default: the preset's)")
-    ap.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
-    ap.add_argument("--test-takes", default="2,3", help="case1, case2: comma-separated unseen takes to recognise (default 2,3)")
-    ap.add_argument("--threads", type=int, default=None,
-                    help="torch threads; results depend on it a little (BLAS sums in another order)")
-    ap.add_argument("--contacts", default=None, choices=("on", "off", "auto"),
-                    help="foot contact channels of the encoding (default: the preset's, auto); off is the path without them")
-    args = ap.parse_args(argv)
-    preset = get_preset(args.preset)
-    if args.contacts is not None:
-        preset = preset.with_(contacts=args.contacts)
-    if args.pb_init is not None:
-        preset = preset.with_(pb_init=args.pb_init)
-    if args.seed is not None:
-        preset = preset.with_(seed=args.seed)
-    if args.threads is not None:
-        if args.threads < 1:
-            ap.error(f"--threads {args.threads}: expected a positive count")
-        import torch
-
-        torch.set_num_threads(args.threads)
-    if args.case == "case1":
-        rep = case1(args.out, preset, test_takes=_takes(ap, args.test_takes), progress=True)
-        summary = {b: {**{k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
-                                            "midpoints_failing", "data_interval_failing", "still_by_end_of_long")},
-                       **_round_trip_summary(e["round_trip"]),
-                       "unseen_takes_accuracy": e.get("unseen_takes", {}).get("accuracy")}
-                   for b, e in rep["behaviours"].items()}
-    elif args.case == "interval-truth":
-        rep = {b: interval_truth_report(b) for b in ("stand", "walk")}
-        atomic_write_json(args.out / "interval_truth.json", rep)
-        summary = {b: {k: r[k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")} for b, r in rep.items()}
-    elif args.case == "case2":
-        rep = case2(args.out, preset, test_takes=_takes(ap, args.test_takes), progress=True)
-        summary = {k: rep[k] for k in ("accuracy", "iterations_mean", "diagonal_dominant", "min_centroid_distance")}
-        print((args.out / "table2.md").read_text())
-    else:
-        if args.data is None:
-            ap.error("case 'bandai' needs --data (the folder of dataset-1_*.bvh files)")
-        rep = case_bandai(args.data, args.out, preset, progress=True)
-        summary = {"accuracy": rep["accuracy"], "folds": [(f["held_out"], f["accuracy"]) for f in rep["folds"]]}
-        if "generation" in rep:
-            g = rep["generation"]
-            summary["generation"] = {"midpoints_between_ge2": g["midpoints_between_ge2"], **_round_trip_summary(g["round_trip"]),
-                                     "speed_generated_vs_trained_mps": {
-                                         k: [round(v["generated"]["speed_mps"], 3), round(v["training"]["speed_mps"], 3)]
-                                         for k, v in g["closed_loop_10s"].items()}}
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(_main())

@@ -1,0 +1,115 @@
+"""`emosim experiment case1 | case2 | bandai | interval-truth`: the paper's case studies (emosim.model.case_studies)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _takes(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated take numbers, e.g. 2,3,4") from None
+
+
+def _threads(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"{text}: expected a positive count")
+    return n
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add `experiment` and its four case studies."""
+    p = sub.add_parser("experiment", help="the paper's case studies on synthetic or Bandai data (JSON, tables, figures)")
+    cases = p.add_subparsers(dest="case", metavar="CASE", required=True)
+    helps = {"case1": "generation: one net per behaviour, closed loop, PB midpoints, round trip, unseen takes",
+             "case2": "personalised recognition on Kinect-like upper bodies: Table 2, accuracy, streaming",
+             "bandai": "recognition (leave one content out) and generation on the real Bandai walks",
+             "interval-truth": "the midpoint check on the synthetic data's own interval emotions (no training)"}
+    for case, text in helps.items():
+        c = cases.add_parser(case, help=text, description=text)
+        c.add_argument("--out", required=True, type=Path, help="output folder (JSON report, checkpoints, figures)")
+        if case == "interval-truth":
+            c.set_defaults(func=_run)
+            continue
+        c.add_argument("--preset", default="fast", choices=("fast", "paper"))
+        c.add_argument("--pb-init", default=None, choices=("circle", "features"),
+                       help="initial PB layout (default: the preset's)")
+        c.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
+        c.add_argument("--threads", type=_threads, default=None,
+                       help="torch threads; results depend on it a little (BLAS sums in another order)")
+        c.add_argument("--contacts", default=None, choices=("on", "off", "auto"),
+                       help="foot contact channels of the encoding (default: the preset's, auto); off is the path without them")
+        if case == "bandai":
+            c.add_argument("--data", required=True, type=Path, help="the folder of Bandai dataset-1_*.bvh files")
+        else:
+            c.add_argument("--test-takes", type=_takes, default=(2, 3),
+                           help="comma-separated unseen takes to recognise (default 2,3)")
+        c.set_defaults(func=_run)
+
+
+def _preset(args):
+    from emosim.model.config import get_preset
+
+    preset = get_preset(args.preset)
+    if args.contacts is not None:
+        preset = preset.with_(contacts=args.contacts)
+    if args.pb_init is not None:
+        preset = preset.with_(pb_init=args.pb_init)
+    if args.seed is not None:
+        preset = preset.with_(seed=args.seed)
+    return preset
+
+
+def _round_trip_summary(r: dict) -> dict:
+    return {"round_trip_trained_correct": r["trained_correct_frac"],
+            "round_trip_trained_pb_distance": round(r["trained_pb_distance_mean"], 4),
+            "round_trip_midpoints_nearer": f"{r['midpoints_nearer']}/{r['midpoints_total']}"}
+
+
+def _run(args) -> int:
+    from emosim.model import case_studies as cs
+
+    if args.case == "interval-truth":
+        from emosim.io import atomic_write_json
+
+        rep = {b: cs.interval_truth_report(b) for b in ("stand", "walk")}
+        atomic_write_json(args.out / "interval_truth.json", rep)
+        print(json.dumps({b: {k: r[k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")}
+                          for b, r in rep.items()}, indent=2))
+        return 0
+    preset = _preset(args)
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    if args.case == "case1":
+        rep = cs.case1_generation(args.out, preset, test_takes=args.test_takes, progress=True)
+        summary = {b: {**{k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
+                                            "midpoints_failing", "data_interval_failing", "still_by_end_of_long")},
+                       **_round_trip_summary(e["round_trip"]),
+                       "unseen_takes_accuracy": e.get("unseen_takes", {}).get("accuracy")}
+                   for b, e in rep["behaviours"].items()}
+    elif args.case == "case2":
+        rep = cs.case2_recognition(args.out, preset, test_takes=args.test_takes, progress=True)
+        summary = {k: rep[k] for k in ("accuracy", "iterations_mean", "diagonal_dominant", "min_centroid_distance")}
+        print((args.out / "table2.md").read_text())
+    else:
+        rep = cs.bandai_walk_study(args.data, args.out, preset, progress=True)
+        summary = {"accuracy": rep["accuracy"], "folds": [(f["held_out"], f["accuracy"]) for f in rep["folds"]]}
+        if "generation" in rep:
+            g = rep["generation"]
+            summary["generation"] = {"midpoints_between_ge2": g["midpoints_between_ge2"], **_round_trip_summary(g["round_trip"]),
+                                     "speed_generated_vs_trained_mps": {
+                                         k: [round(v["generated"]["speed_mps"], 3), round(v["training"]["speed_mps"], 3)]
+                                         for k, v in g["closed_loop_10s"].items()}}
+    print(json.dumps(summary, indent=2))
+    return 0
