@@ -115,6 +115,7 @@ def test_planned_accelerations_are_what_physics_does(motor):
     assert np.median(errors) < 0.2 * np.median(sizes)
 
 
+@pytest.mark.slow
 def test_a_stand_survives_a_push_of_a_fifth_of_body_weight(model):
     weight = float(model.body_subtreemass[0] * 9.81)
     q = _standing(model, 480)  # 4 s at 120 Hz
@@ -158,6 +159,7 @@ def test_a_failed_qp_keeps_the_previous_torques_and_is_counted(motor, monkeypatc
     np.testing.assert_array_equal(held, good)
 
 
+@pytest.mark.slow
 def test_balance_rollouts_are_deterministic(model):
     q = _standing(model, 120)
     a = track_arrays(model, q, 120.0, config=TrackConfig(mode="balance"))
@@ -189,6 +191,7 @@ def synthetic_walk():
     return retarget(clip, config=RetargetConfig.fast())
 
 
+@pytest.mark.slow
 def test_a_walk_completes_in_balance_with_no_outside_force(synthetic_walk):
     roll = track(synthetic_walk, TrackConfig(mode="balance"))
     assert roll.completed, roll.stop_reason

@@ -12,6 +12,7 @@ from emosim.model.config import fast
 TINY = fast().with_(hidden=8, epochs=3, interval_prior=0.0, max_iterations=5, window=30)
 
 
+@pytest.mark.slow
 def test_synthetic_study_scores_unseen_takes_with_validation_fitted_temperatures():
     rep, model = synthetic_study("upper", seed=0, preset=TINY, validation_takes=(2,), test_takes=(3,),
                                  duration_s=1.5, streams=True)
@@ -30,6 +31,7 @@ def test_synthetic_study_scores_unseen_takes_with_validation_fitted_temperatures
     assert s["n_pairs"] == 20 and 0 <= s["map_within"] <= 20 and len(s["kept"]["posterior"]) == s["pairs"][0]["frames"]
 
 
+@pytest.mark.slow
 @pytest.mark.realdata
 def test_bandai_study_never_fits_on_the_held_out_content(bandai_dir):
     rep = bandai_study(bandai_dir, preset=TINY, contents=("walk", "walk-left", "walk-right"), mirror=True)

@@ -138,6 +138,7 @@ def test_vector_envs(qpos0, kind):
         vec.close()
 
 
+@pytest.mark.slow
 def test_balance_base_passes_the_checker_and_zero_action_is_the_controller_alone(qpos0):
     from emosim.sim import TrackConfig, track
 

@@ -112,6 +112,7 @@ def test_lifted_feet_score_worse(model):
     assert b["assist"]["external_force_bw_mean"] > a["assist"]["external_force_bw_mean"] + 0.5
 
 
+@pytest.mark.slow
 def test_doubled_speed_scores_worse(model):
     cfg = ReportConfig(modes=("pd", "assist"), self_collision=False)
     normal = evaluate_arrays(model, _rocking(model, 240, freq_hz=1.0), 120.0, config=cfg)

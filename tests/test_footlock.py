@@ -128,6 +128,7 @@ def test_generation_locks_to_the_network_s_channels(net):
     assert off.contacts is None and not np.allclose(off.positions, clip.positions)
 
 
+@pytest.mark.slow
 def test_foot_trace_plot(tmp_path, walk):
     from emosim.plots import plot_foot_traces
 
@@ -152,6 +153,7 @@ def test_round_trip_recognises_what_was_generated(net):
     assert r["midpoints_nearer"] == int(mid["nearer_midpoint"])
 
 
+@pytest.mark.slow
 def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
     """Each trained PB retargeted with the contact path on and off; summaries are the means of the rows; bad input named."""
     import json
@@ -175,6 +177,7 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
         _main(["--model", str(tmp_path / "missing.pt"), "--out", str(out)])
 
 
+@pytest.mark.slow
 def test_demo_contact_section_sets_both_paths_side_by_side(net, tmp_path):
     """The demo's section: the 'on' figures are the demo's own reports, 'off' a fresh retarget without contacts."""
     import json

@@ -44,6 +44,7 @@ def test_evaluate_rejects_unknown_mode(short_reference_path, capsys):
     assert "unknown fly" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])
 def test_render_writes_a_decodable_video(short_reference_path, tmp_path, suffix):
     out = tmp_path / f"clip{suffix}"

@@ -129,6 +129,7 @@ def test_inference_gives_the_bandai_map_on_bandai_bone_axes():
     assert "rest pose is no standing pose" in " ".join(resolve_rig(bvh, "infer").notes)
 
 
+@pytest.mark.slow
 def test_real_bandai_files_give_the_same_clip_by_inference(bandai_dir):
     worst = {}
     for path in sorted(bandai_dir.glob("*.bvh")):
@@ -209,6 +210,7 @@ def _mutate(spec, rng: np.random.Generator, extra: int, rename: float, shuffle: 
     return out
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(sorted(CONVENTIONS)), st.integers(0, 2**31 - 1), st.integers(0, 12), st.floats(0.0, 1.0),
        st.sampled_from([0.0, 20.0, 90.0]))

@@ -22,6 +22,7 @@ def test_table_formats():
     assert "| joy | **0.1000** | 0.9000 |" in md and "| sadness | 0.8000 | **0.2000** |" in md
 
 
+@pytest.mark.slow
 def test_case2_writes_table_figures_and_report(tmp_path, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     tiny = fast().with_(hidden=8, epochs=5, max_iterations=5, stream_window=10)
@@ -34,6 +35,7 @@ def test_case2_writes_table_figures_and_report(tmp_path, monkeypatch):
     assert saved["streaming"]["per_frame_ms"] > 0
 
 
+@pytest.mark.slow
 def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     tiny = fast().with_(hidden=8, epochs=3)

@@ -23,6 +23,7 @@ def data_dir(tmp_path):
     return d
 
 
+@pytest.mark.slow
 def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
     model = tmp_path / "walk.pt"
@@ -86,6 +87,7 @@ def test_bad_input_is_one_line_error(tmp_path, data_dir, capsys):
     assert "no such checkpoint" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_posterior_on_the_command_line(tmp_path, data_dir, capsys, monkeypatch):
     """train --validation, calibrate, recognize --json --prior (Eq. 1), generate --emotion / --context (Eq. 2)."""
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")

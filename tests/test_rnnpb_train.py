@@ -56,6 +56,7 @@ def test_eta_stays_within_bounds():
         assert float(r.state.eta[k].max()) <= 2e-3 + 1e-15 and float(r.state.eta[k].min()) >= 8e-4 - 1e-15
 
 
+@pytest.mark.slow
 def test_fast_preset_learns_and_is_deterministic():
     clips = _clips()
     p = _tiny(fast(), epochs=60, alpha_start=20, alpha_ramp=30)
@@ -131,6 +132,7 @@ def test_pb_repel_gradient_matches_finite_differences():
     assert torch.allclose(_repel_grad(rho, 0.7), num, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_pb_spread_and_noise_options():
     clips = _clips()
     p = _tiny(fast(), epochs=20, alpha_start=0, alpha_ramp=5)
@@ -176,6 +178,7 @@ def test_interval_prior_gradient_matches_finite_differences():
     assert one == (0.0, {})  # one emotion: nothing lies between
 
 
+@pytest.mark.slow
 def test_interval_prior_option():
     clips = _clips()
     p = _tiny(fast(), epochs=15, alpha_start=0, alpha_ramp=5)

@@ -53,6 +53,7 @@ def test_kinematic_mode_is_exact_playback(model):
     assert roll.physics_steps == 0
 
 
+@pytest.mark.slow
 def test_gliding_falls_in_pd_and_is_not_tracked_in_assist_though_helped(model):
     q = _gliding(model, 360)
     pd = track_arrays(model, q, fps=120.0, config=TrackConfig(mode="pd"))

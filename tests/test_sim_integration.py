@@ -27,6 +27,7 @@ def _reference(emotion: str, behaviour: str, subject: str = "s2"):
     return retarget(clip, config=RetargetConfig.fast())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("emotion", "subject"), [("sadness", "s3"), ("fear", "s2")])
 def test_synthetic_stand_stays_up_in_pd(emotion, subject):
     # Sadness leans forward the most; s3 is the heaviest synthetic subject.

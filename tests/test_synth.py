@@ -208,6 +208,7 @@ def test_looks_like_a_person(behaviour):
             assert np.all(sign * offset > 0.0)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(emotion=st.sampled_from(SYNTH_EMOTIONS), behaviour=st.sampled_from(["stand", "walk"]),
        subject=st.sampled_from(["s1", "s2", "s3"]), take=st.integers(-5, 1000), seed=st.integers(0, 2**31),
@@ -246,6 +247,7 @@ def test_standing_stays_put():
 
 
 # ----------------------------------------------------------------------------- literature directions
+@pytest.mark.slow
 def test_speed_order():
     s = {e: mean_features(e, "walk")["speed_mps"] for e in SYNTH_EMOTIONS}
     assert s["sadness"] < s["fear"] < s["neutral"] < min(s["joy"], s["anger"])
@@ -257,6 +259,7 @@ def test_arm_swing_order():
     assert a["fear"] < a["neutral"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("behaviour", ["stand", "walk"])
 def test_head_pitch_order(behaviour):
     h = {e: mean_features(e, behaviour)["head_pitch_deg"] for e in SYNTH_EMOTIONS}
@@ -293,6 +296,7 @@ def _vector(clip: Clip) -> np.ndarray:
     return np.array([f[k] for k in keys])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("behaviour", ["walk", "stand"])
 def test_nearest_centroid_recognises_emotions_on_new_takes(behaviour):
     emotions = SYNTH_EMOTIONS
