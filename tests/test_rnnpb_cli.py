@@ -37,7 +37,8 @@ def test_train_recognize_generate(tmp_path, data_dir, capsys, monkeypatch):
 
     assert main(["recognize", "--model", str(model), "--data", str(data_dir), "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
-    assert 0.0 <= rec["accuracy"] <= 1.0 and len(rec["iterations"]) == 6
+    assert len(rec["iterations"]) == 6 and len(rec["results"]) == 6
+    assert rec["accuracy"] == pytest.approx(np.mean([r["recognised"] == r["truth"] for r in rec["results"]]))
     table = rec["distance_table"]
     assert table["rows_train"] == ["joy", "sadness", "fear"] and np.array(table["values"]).shape == (3, 3)
 
@@ -121,7 +122,8 @@ def test_posterior_on_the_command_line(tmp_path, data_dir, capsys, monkeypatch):
                  "--stream", "--plots", str(tmp_path / "plots")]) == 0
     rec = json.loads(capsys.readouterr().out)
     assert max(rec["prior"], key=rec["prior"].get) == "fear"
-    assert len(rec["stream"][0]["map_trajectory"]) > 1 and 0.0 <= rec["stream_accuracy_map"] <= 1.0
+    assert len(rec["stream"][0]["map_trajectory"]) > 1 and rec["stream"][0]["map_trajectory"][-1] == rec["stream"][0]["final_map"]
+    assert rec["stream_accuracy_map"] == pytest.approx(np.mean([s["final_map"] == s["truth"] for s in rec["stream"]]))
     assert (tmp_path / "plots" / "reliability.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "pb_posterior.png").stat().st_size > 1000
     assert main(["recognize", "--model", str(model), "--data", str(data_dir), "--prior", "joy:0.5", "--context", "won"]) == 2
