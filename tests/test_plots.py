@@ -1,12 +1,13 @@
-"""The posterior's figures are written (atomically, as PNG) from the data they are given."""
+"""The figures are PNGs drawn from the data they are given, written atomically (a crash leaves the old file)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from emosim.model.calibration import calibration
-from emosim.plots import plot_posterior_stream, plot_reliability
+from emosim.plots import plot_distance_table, plot_posterior_stream, plot_reliability
 
 
 def _png(path) -> tuple[int, int]:
@@ -32,3 +33,25 @@ def test_posterior_stream_figure_has_a_panel_for_the_pb_lag_only_when_given(tmp_
                           pb_confidence=np.linspace(0, 1, 60), pb_labels=["a"] * 30 + ["b"] * 30)
     (w1, h1), (w2, h2) = _png(tmp_path / "one.png"), _png(tmp_path / "two.png")
     assert w1 == w2 and h2 > 1.8 * h1
+
+
+def test_distance_heatmap_is_written_atomically(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    path = tmp_path / "t.png"
+    path.write_bytes(b"the previous figure")
+    real_savefig = Figure.savefig
+
+    def crash(self, fname, *args, **kwargs):
+        with open(fname, "wb") as f:
+            f.write(b"half a PNG")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Figure, "savefig", crash)
+    with pytest.raises(OSError, match="disk full"):
+        plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
+    # a crash mid-write leaves the old file whole and no temporary beside it
+    assert path.read_bytes() == b"the previous figure" and [p.name for p in tmp_path.iterdir()] == ["t.png"]
+    monkeypatch.setattr(Figure, "savefig", real_savefig)
+    plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
+    assert _png(path) == (480, 400) and [p.name for p in tmp_path.iterdir()] == ["t.png"]

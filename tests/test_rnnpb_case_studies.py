@@ -10,7 +10,6 @@ import pytest
 from emosim.model.case_studies import (MIDPOINT_FEATURES, case1_generation, case2_recognition, features_between, table_csv,
                                        table_markdown)
 from emosim.model.config import fast
-from emosim.plots import plot_distance_table
 
 
 def test_table_formats():
@@ -60,28 +59,6 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     rt = walk["round_trip"]
     assert len(rt["trained"]) == 5 and rt["midpoints_total"] == 10 and 0 <= rt["midpoints_nearer"] <= 10
     assert walk["unseen_takes"]["takes"] == [2, 3] and len(walk["unseen_takes"]["labels"]) == 10
-
-
-def test_distance_heatmap_is_written_atomically(tmp_path, monkeypatch):
-    from matplotlib.figure import Figure
-
-    path = tmp_path / "t.png"
-    path.write_bytes(b"the previous figure")
-    real_savefig = Figure.savefig
-
-    def crash(self, fname, *args, **kwargs):
-        with open(fname, "wb") as f:
-            f.write(b"half a PNG")
-        raise OSError("disk full")
-
-    monkeypatch.setattr(Figure, "savefig", crash)
-    with pytest.raises(OSError, match="disk full"):
-        plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
-    # a crash mid-write leaves the old file whole and no temporary beside it
-    assert path.read_bytes() == b"the previous figure" and [p.name for p in tmp_path.iterdir()] == ["t.png"]
-    monkeypatch.setattr(Figure, "savefig", real_savefig)
-    plot_distance_table(["a", "b"], np.array([[0.0, 1.0], [1.0, 0.0]]), path)
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and [p.name for p in tmp_path.iterdir()] == ["t.png"]
 
 
 def test_walk_contents_study_leaves_one_content_out_and_generates_from_one(tmp_path, monkeypatch):
