@@ -1,4 +1,4 @@
-"""EmoSim/Track-v0 follows Gymnasium's API and behaves as its docstring says."""
+"""EmoSim/Track-v0 behaves as its docstring says (the API checks every env shares: test_envs_registry.py)."""
 
 from __future__ import annotations
 
@@ -31,37 +31,6 @@ def _gliding(qpos0, frames=240, speed=1.5):
 
 def _env(ref, **kw):
     return TrackEnv(ref, **kw)
-
-
-def test_check_env_passes(qpos0):
-    env = gym.make("EmoSim/Track-v0", reference=_standing(qpos0), render_mode="rgb_array", width=64, height=48)
-    check_env(env.unwrapped)
-    frame = env.reset(seed=0) and env.render()
-    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8
-    env.close()
-
-
-def test_registered_with_a_time_limit(qpos0):
-    env = gym.make("EmoSim/Track-v0", reference=_standing(qpos0))
-    assert env.spec.max_episode_steps == 1000
-    env.close()
-
-
-def test_same_seed_same_rollout(qpos0):
-    def rollout(seed):
-        env = _env(_standing(qpos0, 360))
-        obs, _ = env.reset(seed=seed)
-        env.action_space.seed(seed)
-        out = [obs]
-        for _ in range(20):
-            obs, r, te, tr, _ = env.step(env.action_space.sample())
-            out.append(np.append(obs, r))
-            if te or tr:
-                break
-        return out
-
-    a, b = rollout(3), rollout(3)
-    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
 def test_observations_finite_in_space_and_reward_is_sum_of_terms(qpos0):

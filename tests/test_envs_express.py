@@ -1,33 +1,13 @@
-"""EmoSim/Express-v0: Gymnasium API, rewards from the streaming RNNPB recogniser."""
+"""EmoSim/Express-v0: rewards from the streaming RNNPB recogniser (the API checks every env shares: test_envs_registry.py)."""
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import emosim.envs  # noqa: F401
 from emosim.envs import ExpressEnv
 from emosim.errors import ConfigError
-
-
-@pytest.fixture(scope="module")
-def tiny_net():
-    from emosim.data.synth import synth_clip
-    from emosim.model import get_preset, train
-
-    clips = [synth_clip(e, "stand", duration_s=1.0, fps=30.0) for e in ("joy", "sadness", "fear")]
-    return train(clips, get_preset("fast").with_(epochs=20, hidden=16)).model
-
-
-def test_check_env_and_registration(tiny_net):
-    env = gym.make("EmoSim/Express-v0", model=tiny_net, target="sadness", render_mode="rgb_array", width=48, height=32)
-    assert env.spec.max_episode_steps == 600
-    check_env(env.unwrapped)
-    env.reset(seed=0)
-    assert env.render().shape == (32, 48, 3)
-    env.close()
 
 
 def test_reward_terms_sum_and_pb_observed(tiny_net):
@@ -44,16 +24,6 @@ def test_reward_terms_sum_and_pb_observed(tiny_net):
     assert not te and info["recognised"] in ("joy", "sadness", "fear")
     # The pb term rewards closeness: at the target PB itself it would be maximal.
     assert info["reward_pb"] <= env.weights.pb
-
-
-def test_same_seed_same_rollout(tiny_net):
-    def run():
-        env = ExpressEnv(tiny_net, target="fear")
-        env.reset(seed=5)
-        env.action_space.seed(5)
-        return [env.step(env.action_space.sample())[1] for _ in range(8)]
-
-    assert run() == run()
 
 
 def test_bad_target_and_actions(tiny_net):
