@@ -102,14 +102,19 @@ def skeleton_bvh(spec, unit: str = "cm", up: str = "y", seed: int = 0, n_frames:
 
 
 # ---------------------------------------------------------------- shipped rigs
-def test_every_shipped_rig_loads_and_is_known():
-    assert set(RIGS) == set(rig_names())
-    for name in RIGS:
-        rig = load_rig(name)
-        assert isinstance(rig, RigMap) and rig.name == name
-        assert len(rig.rules) == len(JOINT_NAMES)
-        assert rig.detect, f"rig {name} has no detection names"
-        assert set(rig.detect) <= set(rig.source_names) | set(rig.detect)
+def test_the_shipped_rigs_are_the_known_ones():
+    assert RIGS and set(RIGS) == set(rig_names())
+
+
+@pytest.mark.parametrize("name", sorted(RIGS))
+def test_every_shipped_rig_loads_with_a_rule_per_joint(name):
+    rig = load_rig(name)
+    assert isinstance(rig, RigMap) and rig.name == name
+    assert len(rig.rules) == len(JOINT_NAMES)
+    assert rig.detect, f"rig {name} has no detection names"
+    # a skeleton with the names the rig reads and detects by is matched; one without a detection name is not
+    names = sorted(set(rig.source_names) | set(rig.detect))
+    assert rig.matches(names) and not rig.matches([n for n in names if n != rig.detect[0]])
 
 
 def test_rigs_are_frozen():

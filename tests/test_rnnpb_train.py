@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
 from emosim.errors import ConfigError, DataError
-from emosim.model.config import fast, paper
+from emosim.model.config import PRESETS, Preset, fast, get_preset, paper
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB
 from emosim.model.train import initial_rho, prepare_batch, train
 
@@ -54,6 +56,18 @@ def test_eta_stays_within_bounds():
     r = train(_clips(), p)
     for k in PARAM_NAMES:
         assert float(r.state.eta[k].max()) <= 2e-3 + 1e-15 and float(r.state.eta[k].min()) >= 8e-4 - 1e-15
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_preset_is_named_round_trips_and_trains_deterministically(name):
+    preset = get_preset(name)
+    assert preset.name == name
+    assert Preset.from_dict(json.loads(json.dumps(preset.to_dict()))) == preset  # what a run writes beside its outputs
+    tiny = _tiny(preset, epochs=2)
+    a, b = train(_clips(), tiny), train(_clips(), tiny)
+    assert np.isfinite(a.final_loss) and a.state.epoch == 2
+    assert torch.equal(a.model.rho, b.model.rho)
+    assert all(torch.equal(a.model.net.params[k], b.model.net.params[k]) for k in PARAM_NAMES)
 
 
 @pytest.mark.slow
