@@ -11,7 +11,7 @@ import pytest
 from emosim.cli.main import main
 from emosim.constants import JOINT_INDEX, JOINT_NAMES
 from emosim.data.bvh import read_bvh, write_bvh, write_clip_bvh
-from emosim.data.loaders import bvh_to_clip, load_bvh_with_rig, load_clip
+from emosim.data.loaders import RIGS, bvh_to_clip, load_bvh_with_rig, load_clip
 from emosim.data.rigmap import RIGS_DIR, JointRule, RigMap, load_rig, load_rig_file, save_rig_file
 from emosim.data.rigresolve import collapse_zero_bones, resolve_rig
 from emosim.data.rigtree import RigTree
@@ -129,13 +129,16 @@ def test_saved_rig_reads_back_to_the_same_clip_and_can_be_edited(tmp_path):
     np.testing.assert_allclose(tip, 0.1, atol=1e-9)
 
 
-def test_shipped_rig_files_round_trip_through_save(tmp_path):
-    for name in ("bandai", "cmu", "xsens", "emosim"):
-        rig = load_rig(name)
-        back = load_rig_file(save_rig_file(rig, tmp_path / f"{name}.json"))
-        assert (back.rules, back.detect, back.unit, back.up) == (rig.rules, rig.detect, rig.unit, rig.up)
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # atomic: no temp left
-    assert {p.stem for p in RIGS_DIR.glob("*.json")} == {"bandai", "cmu", "xsens", "emosim"}
+def test_the_rig_folder_holds_the_registered_rigs():
+    assert {p.stem for p in RIGS_DIR.glob("*.json")} == set(RIGS)
+
+
+@pytest.mark.parametrize("name", sorted(RIGS))
+def test_every_shipped_rig_file_round_trips_through_save(tmp_path, name):
+    rig = load_rig(name)
+    back = load_rig_file(save_rig_file(rig, tmp_path / f"{name}.json"))
+    assert (back.rules, back.detect, back.unit, back.up) == (rig.rules, rig.detect, rig.unit, rig.up)
+    assert [p.name for p in tmp_path.iterdir()] == [f"{name}.json"]  # no temporary left beside it
 
 
 # ---------------------------------------------------------- unmappable
