@@ -12,6 +12,9 @@ Case 2 (personalised recognition): train on one subject's 9-joint upper body
 at 30 Hz (Kinect-like), recognise other takes of the same subject; the paper's
 Table 2 (PB distances, rows = training emotion, columns = recognised
 emotion), accuracy and iterations to converge.
+
+`emosim experiment case1 | case2 | bandai | interval-truth` runs them
+(emosim/cli/experiment_cmd.py); their figures are in emosim.plots.
 """
 
 from __future__ import annotations
