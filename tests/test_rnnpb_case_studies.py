@@ -37,7 +37,7 @@ def test_case2_writes_table_figures_and_report(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
-    tiny = fast().with_(hidden=8, epochs=3)
+    tiny = fast().with_(hidden=8, epochs=3, max_iterations=5)
     report = case1_generation(tmp_path, preset=tiny, behaviours=("walk",), duration_s=1.0, long_seconds=2.0)
     walk = report["behaviours"]["walk"]
     assert len(walk["midpoints"]) == 10 and len(walk["closed_loop"]) == 5
