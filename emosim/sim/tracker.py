@@ -281,6 +281,7 @@ class _Assist(_PD):
         super().__init__(model, qpos_ref, qvel_ref, fps, config)
         self.weld = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, ASSIST_WELD)
         self.mocap = model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ASSIST_BODY)]
+        # `model` is track_arrays' private copy (_simulation_model): these gains never reach the caller's.
         model.eq_solref[self.weld] = (1.0 / (2 * np.pi * config.assist_freq_hz), config.assist_damping_ratio)
         # The weld holds the pelvis where it is relative to the target: start them together.
         model.eq_data[self.weld, :] = 0.0
