@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
 from emosim.errors import ConfigError, DataError
-from emosim.model.config import fast, paper
+from emosim.model.config import PRESETS, Preset, fast, get_preset, paper
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB
 from emosim.model.train import initial_rho, prepare_batch, train
 
@@ -56,6 +58,19 @@ def test_eta_stays_within_bounds():
         assert float(r.state.eta[k].max()) <= 2e-3 + 1e-15 and float(r.state.eta[k].min()) >= 8e-4 - 1e-15
 
 
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_preset_is_named_round_trips_and_trains_deterministically(name):
+    preset = get_preset(name)
+    assert preset.name == name
+    assert Preset.from_dict(json.loads(json.dumps(preset.to_dict()))) == preset  # what a run writes beside its outputs
+    tiny = _tiny(preset, epochs=2)
+    a, b = train(_clips(), tiny), train(_clips(), tiny)
+    assert np.isfinite(a.final_loss) and a.state.epoch == 2
+    assert torch.equal(a.model.rho, b.model.rho)
+    assert all(torch.equal(a.model.net.params[k], b.model.net.params[k]) for k in PARAM_NAMES)
+
+
+@pytest.mark.slow
 def test_fast_preset_learns_and_is_deterministic():
     clips = _clips()
     p = _tiny(fast(), epochs=60, alpha_start=20, alpha_ramp=30)
@@ -131,6 +146,7 @@ def test_pb_repel_gradient_matches_finite_differences():
     assert torch.allclose(_repel_grad(rho, 0.7), num, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_pb_spread_and_noise_options():
     clips = _clips()
     p = _tiny(fast(), epochs=20, alpha_start=0, alpha_ramp=5)
@@ -176,6 +192,7 @@ def test_interval_prior_gradient_matches_finite_differences():
     assert one == (0.0, {})  # one emotion: nothing lies between
 
 
+@pytest.mark.slow
 def test_interval_prior_option():
     clips = _clips()
     p = _tiny(fast(), epochs=15, alpha_start=0, alpha_ramp=5)
