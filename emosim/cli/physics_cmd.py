@@ -47,8 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_render)
 
 
-def load_reference(path: Path):
-    """A retarget.Reference from a reference .npz, or by retargeting any clip file; plus its clip (or None)."""
+def load_reference(path: Path, config=None):
+    """A retarget.Reference from a reference .npz, or by retargeting any clip file (with `config`, default
+    `RetargetConfig()`); plus its clip (or None)."""
     import numpy as np
 
     from retarget import Reference, RetargetConfig, retarget
@@ -66,7 +67,7 @@ def load_reference(path: Path):
 
     clip = load_clip(path)
     stage(f"retargeting {path.name} ({clip.n_frames} frames)")
-    return retarget(clip, config=RetargetConfig()), clip
+    return retarget(clip, config=config or RetargetConfig()), clip
 
 
 def _caption(reference, clip, mode: str) -> str:

@@ -1,0 +1,109 @@
+"""The batch's item: retarget -> track (the modes asked) -> plausibility report, one motion.
+
+It runs the code path of `emosim evaluate`: `emosim.cli.physics_cmd.load_reference` for a
+file (a reference .npz as it is, any clip retargeted), `emosim.evaluate.evaluate_reference`
+for the report; a generated motion is generated from its PB first (`emosim.model.generate`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from emosim.batch.items import BatchItem
+from emosim.errors import ConfigError
+
+__all__ = ["PipelineConfig", "evaluate_item", "flatten"]
+
+RETARGET_CHOICES: tuple[str, ...] = ("default", "fast")
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineConfig:
+    """What each item computes (part of every item's key).
+
+    Attributes:
+        modes: physics modes of the report (`emosim.evaluate.ReportConfig.modes`, default all three).
+        feasibility: the per-frame contact QP (required residual).
+        self_collision: the self-collision probe.
+        retarget: "default" (`RetargetConfig()`, as `emosim evaluate`) or "fast" (preview quality).
+    """
+
+    modes: tuple[str, ...] = ("balance", "pd", "assist")
+    feasibility: bool = True
+    self_collision: bool = True
+    retarget: str = "default"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "modes", tuple(self.modes))
+        if self.retarget not in RETARGET_CHOICES:
+            raise ConfigError(f"retarget {self.retarget!r}: expected one of {', '.join(RETARGET_CHOICES)}")
+        self.report_config()  # checks the modes
+
+    def report_config(self):
+        """The `emosim.evaluate.ReportConfig` of these settings."""
+        from emosim.evaluate import ReportConfig
+
+        return ReportConfig(modes=self.modes, self_collision=self.self_collision, feasibility=self.feasibility)
+
+    def retarget_config(self):
+        """The `retarget.RetargetConfig` of these settings."""
+        from retarget import RetargetConfig
+
+        return RetargetConfig.fast() if self.retarget == "fast" else RetargetConfig()
+
+    def to_dict(self) -> dict:
+        """JSON-able form (the `config` of every payload)."""
+        return {**dataclasses.asdict(self), "modes": list(self.modes)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PipelineConfig":
+        """Inverse of `to_dict`."""
+        return cls(**{**d, "modes": tuple(d["modes"])})
+
+
+def flatten(report: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested dicts as one level of dotted keys ({"balance": {"completed": 1}} -> {"balance.completed": 1})."""
+    flat: dict[str, Any] = {}
+    for key, value in report.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def evaluate_item(item: BatchItem, shared: Any) -> dict[str, Any]:
+    """The flattened plausibility report of one item, with its emotion and behaviour labels.
+
+    Args:
+        item: payload kind "clip" (a file) or "generate" (see `emosim.batch.items`).
+        shared: {"models": {path: TrainedRNNPB}} for generated items.
+    """
+    from emosim.cli.physics_cmd import load_reference
+    from emosim.evaluate import evaluate_reference
+
+    payload = item.payload
+    config = PipelineConfig.from_dict(payload["config"])
+    if payload["kind"] == "clip":
+        reference, clip = load_reference(Path(payload["path"]), config.retarget_config())
+    elif payload["kind"] == "generate":
+        import numpy as np
+
+        from emosim.model.generate import generate
+        from retarget import retarget
+
+        clip = generate(shared["models"][payload["model"]], np.asarray(payload["pb"]), payload["seconds"],
+                        out_fps=payload["fps"], emotion=payload["emotion"])
+        reference = retarget(clip, config=config.retarget_config())
+    else:
+        raise ConfigError(f"item {item.name}: unknown kind {payload['kind']!r}; expected clip or generate")
+    report = evaluate_reference(reference, config.report_config(), name=item.name)
+    report.pop("name", None)
+    labels = {"emotion": clip.emotion if clip is not None else None,
+              "behaviour": clip.behaviour if clip is not None else None}
+    if payload["kind"] == "generate":
+        labels["emotion"] = payload["target"]  # trained PBs are emotions, midpoints "joy+sadness"
+    return {**labels, **flatten(report)}
