@@ -14,7 +14,7 @@ from typing import Any
 from emosim.batch.items import BatchItem
 from emosim.errors import ConfigError
 
-__all__ = ["PipelineConfig", "evaluate_item", "flatten"]
+__all__ = ["PipelineConfig", "evaluate_item", "flatten", "emotion_summary", "write_emotion_summary"]
 
 RETARGET_CHOICES: tuple[str, ...] = ("default", "fast")
 
@@ -107,3 +107,43 @@ def evaluate_item(item: BatchItem, shared: Any) -> dict[str, Any]:
     if payload["kind"] == "generate":
         labels["emotion"] = payload["target"]  # trained PBs are emotions, midpoints "joy+sadness"
     return {**labels, **flatten(report)}
+
+
+def emotion_summary(rows: list[dict[str, Any]], modes: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    """Per emotion (the `emotion` column; "-" when unlabelled), over its ok rows: the fraction of
+    rollouts completed and the mean foot skate per mode, and the reference's mean required residual.
+
+    Returns:
+        {emotion: {"balance completed": 0.8, "balance skate (cm/s)": 1.2, ...,
+        "reference residual (bw)": 0.05}} (NaN where no row has the measure).
+    """
+    import numpy as np
+
+    measures = [(f"{m} completed", f"{m}.completed") for m in modes]
+    measures += [(f"{m} skate (cm/s)", f"{m}.foot_skate_cm_s_mean") for m in modes]
+    measures += [("reference skate (cm/s)", "reference.foot_skate_cm_s_mean"),
+                 ("reference residual (bw)", "reference.required_residual_bw_mean")]
+    ok = [r for r in rows if r.get("status") == "ok"]
+    out: dict[str, dict[str, float]] = {}
+    for emotion in sorted({str(r.get("emotion") or "-") for r in ok}):
+        group = [r for r in ok if str(r.get("emotion") or "-") == emotion]
+        out[emotion] = {"items": float(len(group))}
+        for label, column in measures:
+            values = [float(r[column]) for r in group if r.get(column) is not None]
+            out[emotion][label] = float(np.mean(values)) if values else float("nan")
+    return out
+
+
+def write_emotion_summary(rows: list[dict[str, Any]], modes: tuple[str, ...], folder: str | Path) -> list[Path]:
+    """by_emotion.{parquet,csv,md} (`emotion_summary`) and by_emotion.png (one bar panel per measure)."""
+    from emosim.batch.table import write_table
+    from emosim.plots import plot_feature_bars
+
+    summary = emotion_summary(rows, modes)
+    if not summary:
+        return []
+    folder = Path(folder)
+    written = write_table([{"emotion": e, **v} for e, v in summary.items()], folder, stem="by_emotion")
+    plottable = {e: {k: v for k, v in s.items() if k != "items"} for e, s in summary.items()}
+    plot_feature_bars(plottable, folder / "by_emotion.png", title="per emotion: completed, foot skate, residual")
+    return written + [folder / "by_emotion.png"]

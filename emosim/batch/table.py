@@ -33,8 +33,8 @@ def has_pyarrow() -> bool:
 
 
 def table_columns(rows: Sequence[dict[str, Any]]) -> list[str]:
-    """LEAD_COLUMNS, then every other key in the order it first appears."""
-    columns = list(LEAD_COLUMNS)
+    """LEAD_COLUMNS (those some row has), then every other key in the order it first appears."""
+    columns = [c for c in LEAD_COLUMNS if any(c in row for row in rows)]
     seen = set(columns)
     for row in rows:
         for key in row:

@@ -16,7 +16,8 @@ from emosim.errors import EmosimError
 __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 #: Modules under emosim.cli that register sub-commands, in --help order.
-COMMAND_MODULES: tuple[str, ...] = ("data_cmd", "model_cmd", "retarget_cmd", "physics_cmd", "mirror_cmd", "demo_cmd")
+COMMAND_MODULES: tuple[str, ...] = ("data_cmd", "model_cmd", "retarget_cmd", "physics_cmd", "mirror_cmd", "demo_cmd",
+                                     "batch_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:
