@@ -190,3 +190,153 @@ def test_ray_retries_a_killed_worker_and_its_item_appears_once(tmp_path, shared,
     assert res.retried == 1
     local = run_batch(toy_items(tmp_path), tmp_path / "local", toy_item, shared, workers=2)
     assert rows == [{k: v for k, v in r.items() if k != "seconds"} for r in local.rows]
+
+
+# ---- the evaluation item and the command ----------------------------------------------------------------------
+
+FAST_PIPELINE = ["--modes", "balance", "--no-feasibility", "--no-self-collision", "--retarget", "fast"]
+
+
+@pytest.mark.slow
+def test_batch_command_reports_every_clip_of_a_folder_and_a_broken_file(tmp_path, capsys):
+    from emosim.cli import main
+    from emosim.data.synth import synth_clip
+
+    clips = tmp_path / "clips"
+    for emotion in ("joy", "sadness"):
+        synth_clip(emotion, "walk", duration_s=1.0, fps=30.0).save(clips / f"{emotion}_walk.npz")
+    (clips / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n")
+    out = tmp_path / "out"
+    assert main(["batch", str(clips), "--out", str(out), "--workers", "2", "--json", *FAST_PIPELINE]) == 0
+    counts = json.loads(capsys.readouterr().out)
+    assert counts["items"] == 3 and counts["computed"] == 3 and counts["failed"] == 1
+    rows = {r["item"]: r for r in read_parquet_rows(out / "results.parquet")}
+    assert rows["broken.bvh"]["status"] == "failed" and "broken.bvh:2" in rows["broken.bvh"]["error"]
+    for emotion in ("joy", "sadness"):
+        row = rows[f"{emotion}_walk.npz"]
+        assert row["status"] == "ok" and row["emotion"] == emotion and row["behaviour"] == "walk"
+        assert isinstance(row["balance.completed"], bool) and row["frames"] == 31
+        assert row["reference.foot_skate_cm_s_mean"] >= 0 and "pd.completed" not in row
+    by_emotion = {r["emotion"]: r for r in read_parquet_rows(out / "by_emotion.parquet")}
+    assert set(by_emotion) == {"joy", "sadness"}
+    assert by_emotion["joy"]["balance completed"] == float(rows["joy_walk.npz"]["balance.completed"])
+    assert (out / "by_emotion.png").stat().st_size > 0
+    assert main(["batch", str(clips), "--out", str(out), "--json", *FAST_PIPELINE]) == 0  # nothing left to do
+    assert json.loads(capsys.readouterr().out)["computed"] == 0
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    from rnnpb_toy import toy_clip
+
+    from emosim.model import get_preset, train
+    from emosim.model.checkpoint import save_checkpoint
+
+    clips = [toy_clip(e, "walk", seconds=0.5, fps=30.0) for e in ("joy", "sadness", "fear")]
+    res = train(clips, get_preset("fast").with_(hidden=6, epochs=4, fps=None))
+    return save_checkpoint(tmp_path_factory.mktemp("model") / "walk.pt", res.model, res.state)
+
+
+def test_a_generation_spec_gives_models_x_targets_x_seconds(tmp_path, checkpoint):
+    from emosim.batch import generation_items
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'models = ["{checkpoint}"]\npb = ["trained", "0.3,0.7"]\nseconds = [0.5, 1]\nfps = 30\n')
+    items, shared = generation_items(spec, {"modes": ["balance"]})
+    names = [i.name for i in items]
+    assert len(items) == (3 + 1) * 2 and "walk/joy/0.5s" in names and "walk/pb_0.30_0.70/1s" in names
+    assert len({i.key for i in items}) == len(items)
+    assert set(shared["models"]) == {str(Path(checkpoint).resolve())}
+    again, _ = generation_items(spec, {"modes": ["balance"]})
+    other, _ = generation_items(spec, {"modes": ["pd"]})
+    assert [i.key for i in again] == [i.key for i in items] and not {i.key for i in other} & {i.key for i in items}
+
+
+@pytest.mark.parametrize("text, message", [
+    ('models = []', "models=[]"),
+    ('models = ["m.pt"]\nseconds = [0]', "seconds=[0]"),
+    ('models = ["m.pt"]\nframes = 3', "unknown key(s) frames"),
+    ('models = ["m.pt"', "cannot parse"),
+])
+def test_a_bad_generation_spec_is_refused_with_one_line(tmp_path, text, message):
+    from emosim.batch import read_spec
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        read_spec(spec)
+    assert message in str(err.value) and str(spec) in str(err.value)
+
+
+@pytest.mark.slow
+def test_batch_of_a_generation_spec_runs_each_generated_motion(tmp_path, checkpoint):
+    from emosim.batch import PipelineConfig, generation_items
+
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"models": [str(checkpoint)], "pb": ["trained"], "seconds": [0.5], "fps": 30}))
+    config = PipelineConfig(modes=("balance",), feasibility=False, self_collision=False, retarget="fast")
+    items, shared = generation_items(spec, config.to_dict())
+    res = run_batch(items, tmp_path / "out", shared=shared, workers=2)
+    assert [r["item"] for r in res.rows] == ["walk/joy/0.5s", "walk/sadness/0.5s", "walk/fear/0.5s"]
+    assert [r["emotion"] for r in res.rows] == ["joy", "sadness", "fear"]
+    assert all(r["status"] == "ok" and r["frames"] == 16 for r in res.rows), [r["error"] for r in res.rows]
+
+
+# ---- sweeps ---------------------------------------------------------------------------------------------------
+
+def test_seeds_and_settings_parse_into_a_grid():
+    from emosim.batch.sweep import parse_seeds, parse_settings
+
+    assert parse_seeds("0-3,7,2") == [0, 1, 2, 3, 7]
+    assert parse_settings(["epochs=5", "hidden=8,16"]) == [{"epochs": 5, "hidden": 8}, {"epochs": 5, "hidden": 16}]
+    assert parse_settings([]) == [{}]
+    for bad in ("3-1", "a", "-2", "0-5000"):
+        with pytest.raises(ConfigError, match="--seeds"):
+            parse_seeds(bad)
+    for bad in (["epochs"], ["seed=3"], ["epochs=1", "epochs=2"]):
+        with pytest.raises(ConfigError, match="--set"):
+            parse_settings(bad)
+
+
+def test_sweep_items_are_checked_before_any_run(tmp_path):
+    from emosim.batch.sweep import sweep_items
+
+    items = sweep_items("case2", [0, 1], [{"hidden": 8}, {"hidden": 16}], tmp_path)
+    assert [i.name for i in items] == ["case2/seed=0/hidden=8", "case2/seed=1/hidden=8", "case2/seed=0/hidden=16",
+                                       "case2/seed=1/hidden=16"]
+    assert len({i.key for i in items}) == 4 and len({i.payload["out"] for i in items}) == 4
+    with pytest.raises(ConfigError, match="unknown setting 'hiden'"):
+        sweep_items("case2", [0], [{"hiden": 8}], tmp_path)
+    with pytest.raises(ConfigError, match="needs --data"):
+        sweep_items("bandai", [0], [{}], tmp_path)
+
+
+def test_aggregate_gives_mean_spread_and_count_per_setting():
+    from emosim.batch.sweep import aggregate
+
+    rows = [{"item": f"s{k}", "status": "ok", "seed": k, "settings": "a", "accuracy": acc, "flag": k == 0}
+            for k, acc in enumerate((0.5, 0.7, 0.9))]
+    rows += [{"item": "b", "status": "ok", "seed": 0, "settings": "b", "accuracy": 0.2, "flag": True},
+             {"item": "c", "status": "failed", "seed": 1, "settings": "b", "accuracy": None}]
+    summary = {(r["settings"], r["figure"]): r for r in aggregate(rows)}
+    a = summary[("a", "accuracy")]
+    assert a["n"] == 3 and a["mean"] == pytest.approx(0.7) and a["std"] == pytest.approx(np.std([0.5, 0.7, 0.9], ddof=1))
+    assert (a["min"], a["max"]) == (0.5, 0.9) and summary[("a", "flag")]["mean"] == pytest.approx(1 / 3)
+    assert summary[("b", "accuracy")]["n"] == 1 and summary[("b", "accuracy")]["std"] == 0.0
+
+
+@pytest.mark.slow
+def test_sweep_command_runs_case2_per_seed_and_aggregates(tmp_path, capsys):
+    from emosim.cli import main
+
+    out = tmp_path / "sweep"
+    tiny = ["--set", "hidden=6", "--set", "epochs=3", "--set", "max_iterations=3", "--set", "stream_window=10"]
+    assert main(["sweep", "case2", "--seeds", "0-1", *tiny, "--out", str(out), "--workers", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["computed"] == 2
+    rows = read_parquet_rows(out / "results.parquet")
+    assert [r["seed"] for r in rows] == [0, 1] and all(r["status"] == "ok" for r in rows)
+    summary = {r["figure"]: r for r in read_parquet_rows(out / "summary.parquet")}
+    accuracy = [r["accuracy"] for r in rows]
+    assert summary["accuracy"]["n"] == 2 and summary["accuracy"]["mean"] == pytest.approx(np.mean(accuracy))
+    for row in rows:  # each run's own outputs, in its own folder
+        assert len(list((out / "runs").glob(f"case2_seed={row['seed']}_*/case2.json"))) == 1
