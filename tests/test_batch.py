@@ -320,7 +320,8 @@ def test_aggregate_gives_mean_spread_and_count_per_setting():
              {"item": "c", "status": "failed", "seed": 1, "settings": "b", "accuracy": None}]
     summary = {(r["settings"], r["figure"]): r for r in aggregate(rows)}
     a = summary[("a", "accuracy")]
-    assert a["n"] == 3 and a["mean"] == pytest.approx(0.7) and a["std"] == pytest.approx(np.std([0.5, 0.7, 0.9], ddof=1))
+    assert a["n"] == 3 and a["mean"] == pytest.approx(0.7)
+    assert a["std"] == pytest.approx(np.std([0.5, 0.7, 0.9], ddof=1))
     assert (a["min"], a["max"]) == (0.5, 0.9) and summary[("a", "flag")]["mean"] == pytest.approx(1 / 3)
     assert summary[("b", "accuracy")]["n"] == 1 and summary[("b", "accuracy")]["std"] == 0.0
 

@@ -90,7 +90,8 @@ def read_spec(path: str | os.PathLike) -> dict:
     """
     path = Path(path)
     if not path.is_file():
-        raise DataError(f"{path}: no such folder or file; expected a folder of motion files or a .json / .toml generation spec")
+        raise DataError(f"{path}: no such folder or file; expected a folder of motion files or a .json / .toml "
+                        "generation spec")
     suffix = path.suffix.lower()
     try:
         if suffix == ".json":

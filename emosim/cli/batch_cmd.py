@@ -62,8 +62,6 @@ def _backend_kwargs(args: argparse.Namespace) -> dict:
         raise ConfigError(f"--workers {args.workers}: expected a count from 1 to 4096")
     if not 0 <= args.max_retries <= 100:
         raise ConfigError(f"--max-retries {args.max_retries}: expected a count from 0 to 100")
-    if args.address is not None and args.backend != "ray":
-        raise ConfigError(f"--address {args.address}: only --backend ray joins a cluster")
     if args.backend == "ray":
         from emosim.batch.backends import import_ray
 
