@@ -125,7 +125,10 @@ def test_an_item_that_always_kills_its_worker_fails_after_the_retries(tmp_path, 
     assert "died on each of 2 attempts" in res.rows[1]["error"]
 
 
-def test_a_rerun_after_an_interruption_computes_only_the_unfinished_items(tmp_path, shared):
+@pytest.mark.parametrize("backend", ["local", pytest.param("ray", marks=pytest.mark.slow)])
+def test_a_rerun_after_an_interruption_computes_only_the_unfinished_items(tmp_path, shared, backend, request):
+    if backend == "ray":
+        request.getfixturevalue("ray_cluster")
     log = tmp_path / "calls.log"
     items = toy_items(tmp_path, log=str(log))
     seen = []
@@ -136,11 +139,11 @@ def test_a_rerun_after_an_interruption_computes_only_the_unfinished_items(tmp_pa
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_batch(items, tmp_path / "out", toy_item, shared, workers=2, on_result=stop_after_five)
+        run_batch(items, tmp_path / "out", toy_item, shared, backend, workers=2, on_result=stop_after_five)
     finished = len(list((tmp_path / "out" / "items").glob("*.json")))
     assert finished == 5
     log.write_text("")
-    res = run_batch(items, tmp_path / "out", toy_item, shared, workers=2)
+    res = run_batch(items, tmp_path / "out", toy_item, shared, backend, workers=2)
     recomputed = log.read_text().split()
     assert res.skipped == 5 and res.computed == N_ITEMS - 5
     assert len(recomputed) == N_ITEMS - 5 and not set(recomputed) & set(seen)
@@ -162,6 +165,17 @@ def test_bad_batch_settings_are_refused(tmp_path, shared):
         run_batch(items, tmp_path, toy_item, shared, workers=0)
     with pytest.raises(ConfigError, match="same name: clip_00.npz"):
         run_batch(items + items[:1], tmp_path, toy_item, shared)
+
+
+def test_the_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from emosim.cli import main
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    (tmp_path / "clips").mkdir()
+    assert main(["batch", str(tmp_path / "clips"), "--out", str(tmp_path / "out"), "--backend", "ray"]) == 2
+    assert "pip install 'emosim[ray]'" in capsys.readouterr().err
 
 
 @pytest.mark.slow

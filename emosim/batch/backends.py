@@ -72,7 +72,7 @@ def run_item(fn: ItemFunction, item: BatchItem, shared: Any) -> dict:
             "attempt": _ray_attempt()}
 
 
-def _crashed(item: BatchItem, attempts: int, why: str) -> dict:
+def _crashed(attempts: int, why: str) -> dict:
     return {"status": "failed", "error": f"the worker process died on each of {attempts} attempts ({why})",
             "seconds": None, "result": {}, "attempts": attempts}
 
@@ -142,7 +142,7 @@ def local_events(fn: ItemFunction, items: Iterable[BatchItem], shared: Any = Non
             # Every other item in flight went down with the pool: try each again, in its order.
             for item in reversed(list(in_flight.values())):
                 if attempts[item.key] > max_retries:
-                    yield "done", item, _crashed(item, attempts[item.key], f"{type(broken).__name__}: {broken}")
+                    yield "done", item, _crashed(attempts[item.key], f"{type(broken).__name__}: {broken}")
                 else:
                     pending.appendleft(item)
             for item in in_flight.values():
@@ -205,7 +205,7 @@ def ray_events(fn: ItemFunction, items: Iterable[BatchItem], shared: Any = None,
                     try:
                         record = ray.get(ref)
                     except ray.exceptions.RayError as exc:  # the task's process died on every attempt
-                        yield "done", item, _crashed(item, max_retries + 1, f"{type(exc).__name__}")
+                        yield "done", item, _crashed(max_retries + 1, type(exc).__name__)
                         continue
                     attempts = (record["attempt"] or 0) + 1
                     for _ in range(attempts - 1):
