@@ -17,7 +17,7 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 #: Modules under emosim.cli that register sub-commands, in --help order.
 COMMAND_MODULES: tuple[str, ...] = ("data_cmd", "model_cmd", "experiment_cmd", "retarget_cmd", "physics_cmd", "mirror_cmd",
-                                     "demo_cmd")
+                                     "demo_cmd", "batch_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:
