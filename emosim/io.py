@@ -159,13 +159,18 @@ def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{what} {path}: is a folder; expected a file name")
+    above = path.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ConfigError(f"{what} {path}: {above} is a file, not a folder")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.probe.")
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ConfigError(f"{what} {path}: cannot write there ({exc.strerror or exc})") from None
+        raise ConfigError(f"{what} {path}: cannot create files in {path.parent} ({exc.strerror or exc})") from None
     return path
 
 

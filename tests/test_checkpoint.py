@@ -77,3 +77,12 @@ def test_contact_channels_survive_the_checkpoint(tmp_path, trained):
     from emosim.model.config import Preset
 
     assert Preset.from_dict(old).model.contacts == "off"
+
+
+def test_checkpoint_bytes_depend_on_the_contents_only(tmp_path, trained):
+    clips, res = trained
+    a = save_checkpoint(tmp_path / "a.pt", res.model, res.state).read_bytes()
+    b = save_checkpoint(tmp_path / "sub" / "b.pt", res.model, res.state).read_bytes()
+    assert a == b  # not the (random) temporary name inside the archive
+    other = train(clips, res.model.preset)  # a second identical run
+    assert save_checkpoint(tmp_path / "c.pt", other.model, other.state).read_bytes() == a

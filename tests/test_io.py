@@ -135,6 +135,7 @@ def test_sigterm_mid_write_leaves_no_temporary(tmp_path, script, name):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_every_main_command_writes_0644_under_umask_022(tmp_path, umask022, capsys, monkeypatch):
     from emosim.cli.main import main
 

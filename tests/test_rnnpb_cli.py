@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import torch
 import pytest
 
 from emosim.cli.main import main
@@ -162,3 +163,115 @@ def test_a_checkpoint_from_before_the_posterior_still_recognises(tmp_path, data_
     assert len(rec["results"]) == 6 and {r["recognised"] for r in rec["results"]} <= {"joy", "sadness"}
     assert main(["recognize", "--model", str(old), "--data", str(data_dir), "--prior", "joy:0.5"]) == 2
     assert "no likelihood model" in capsys.readouterr().err
+
+
+# ---- training that survives: --out checked first, periodic checkpoints, kill -9 / SIGTERM then --resume
+
+_EPOCHS = 400  # a tiny walk set: a couple of seconds of training, long enough to be killed in the middle
+
+
+@pytest.fixture(scope="module")
+def train_folder(tmp_path_factory):
+    d = tmp_path_factory.mktemp("train_clips")
+    for e in ("joy", "sadness", "fear"):
+        c = toy_clip(e, "walk", take=0, seconds=0.5, fps=30.0)
+        c.save(d / f"{c.name}.npz")
+    return d
+
+
+def _train_cmd(data, out, *extra):
+    import sys
+
+    return [sys.executable, "-m", "emosim", "train", "--data", str(data), "--behaviour", "walk", "--out", str(out),
+            "--seed", "3", "--interval-prior", "0", *extra]
+
+
+def _run_env():
+    import os
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    return {**os.environ, "PYTHONPATH": str(root), "EMOSIM_NO_PROGRESS": "1", "OMP_NUM_THREADS": "1"}, root
+
+
+@pytest.fixture(scope="module")
+def straight_run(train_folder, tmp_path_factory):
+    """The uninterrupted run every interrupted one must end equal to."""
+    import subprocess
+
+    from emosim.model.checkpoint import load_checkpoint
+
+    out = tmp_path_factory.mktemp("straight") / "walk.pt"
+    env, root = _run_env()
+    subprocess.run(_train_cmd(train_folder, out, "--epochs", str(_EPOCHS)), check=True, env=env, cwd=root,
+                   capture_output=True)
+    return load_checkpoint(out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["kill9", "sigterm"])
+def test_a_killed_training_resumes_to_the_uninterrupted_weights(tmp_path, train_folder, straight_run, how):
+    import signal
+    import subprocess
+    import time
+
+    from emosim.model.checkpoint import load_checkpoint
+    from emosim.model.rnnpb import PARAM_NAMES
+
+    out = tmp_path / "walk.pt"
+    env, root = _run_env()
+    proc = subprocess.Popen(_train_cmd(train_folder, out, "--epochs", str(_EPOCHS), "--checkpoint-every", "5"),
+                            env=env, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while not out.exists():  # the first periodic checkpoint
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.01)
+    time.sleep(np.random.default_rng(17 + len(how)).uniform(0.0, 0.3))  # seeded random moment after it
+    proc.send_signal(signal.SIGKILL if how == "kill9" else signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    _, stopped = load_checkpoint(out)
+    assert 5 <= stopped.epoch < _EPOCHS  # really interrupted in the middle
+    if how == "kill9":
+        assert proc.returncode == -signal.SIGKILL
+    else:  # the handler saved the epoch it stopped at, then one line and 128 + 15
+        assert proc.returncode == 143, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and "stopped by SIGTERM" in lines[0] and "--resume" in lines[0], err
+        assert f"after epoch {stopped.epoch} of {_EPOCHS}" in lines[0]
+
+    res = subprocess.run(_train_cmd(train_folder, out, "--resume"), env=env, cwd=root, capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    model, state = load_checkpoint(out)
+    ref_model, ref_state = straight_run
+    assert state.epoch == _EPOCHS and state.history == ref_state.history
+    assert all(torch.equal(model.net.params[k], ref_model.net.params[k]) for k in PARAM_NAMES)
+    assert torch.equal(model.rho, ref_model.rho)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # a temp cut by kill -9 is gone
+
+
+def test_two_identical_runs_write_identical_checkpoints(tmp_path, data_dir, capsys, monkeypatch):
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    for name in ("a", "b"):
+        assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(tmp_path / name / "walk.pt"),
+                     "--epochs", "2", "--seed", "1"]) == 0
+    capsys.readouterr()
+    assert (tmp_path / "a" / "walk.pt").read_bytes() == (tmp_path / "b" / "walk.pt").read_bytes()
+    assert (tmp_path / "a" / "walk.config.json").read_text() == (tmp_path / "b" / "walk.config.json").read_text()
+
+
+@pytest.mark.parametrize("where", ["proc", "folder", "under_a_file"])
+def test_an_unwritable_out_fails_before_training(tmp_path, data_dir, capsys, monkeypatch, where):
+    import sys
+
+    import emosim.model.train  # noqa: F401  (the package's `train` attribute is the function, not this module)
+
+    train_module = sys.modules["emosim.model.train"]
+
+    def must_not_train(*args, **kwargs):
+        raise AssertionError("training started before --out was checked")
+
+    monkeypatch.setattr(train_module, "train", must_not_train)
+    (tmp_path / "file.txt").write_text("x")
+    out = {"proc": "/proc/x.pt", "folder": str(tmp_path), "under_a_file": str(tmp_path / "file.txt" / "x.pt")}[where]
+    assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("emosim train: error: --out ") and out in err[0], err

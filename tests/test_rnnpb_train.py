@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from emosim.errors import ConfigError, DataError
+from emosim.errors import ConfigError, DataError, ModelError
 from emosim.model.config import fast, paper
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB
 from emosim.model.train import initial_rho, prepare_batch, train
@@ -196,3 +196,25 @@ def test_interval_prior_option():
     for bad in (0.0, 1.5):
         with pytest.raises(ConfigError, match="interval_decay"):
             p.with_(interval_decay=bad)
+
+
+def test_periodic_checkpoints_and_stop():
+    clips = _clips()
+    p = _tiny(fast(), epochs=7)
+    seen = []
+    r = train(clips, p, checkpoint=lambda model, state: seen.append((state.epoch, model.rho.clone())),
+              checkpoint_every=2)
+    assert [e for e, _ in seen] == [2, 4, 6] and not r.stopped  # never after the last epoch: the caller saves that
+    polls = []
+    stopped = train(clips, p, stop=lambda: polls.append(1) or len(polls) >= 3)
+    assert stopped.stopped and stopped.state.epoch == 3 and len(stopped.state.history) == 3
+    rest = train(clips, p, resume=(stopped.model, stopped.state))  # the stopped run resumes to the same end
+    assert not rest.stopped and rest.state.epoch == 7
+    assert torch.equal(rest.model.rho, r.model.rho) and torch.equal(rest.model.net.params["W_hh"], r.model.net.params["W_hh"])
+
+
+def test_resume_needs_the_optimiser_state():
+    clips = _clips()
+    r = train(clips, _tiny(fast(), epochs=1))
+    with pytest.raises(ModelError, match="no optimiser state"):
+        train(clips, _tiny(fast()), resume=(r.model, None))

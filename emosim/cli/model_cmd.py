@@ -37,7 +37,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "see emosim.model.config)")
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
-    p.add_argument("--resume", action="store_true", help="continue training the checkpoint at --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue training the checkpoint at --out (a killed or stopped run: to its --epochs; "
+                        "with --epochs N: N more)")
+    p.add_argument("--checkpoint-every", type=int, default=0, metavar="EPOCHS",
+                   help="also write --out every EPOCHS epochs while training (default 0: by time only)")
+    p.add_argument("--checkpoint-seconds", type=float, default=60.0, metavar="S",
+                   help="write --out after every S seconds of training (default 60; 0: never). Ctrl-C or "
+                        "SIGTERM writes it too, then stops")
     p.add_argument("--mirror", action="store_true",
                    help="also learn each clip's left-right mirror image (same emotion): twice the takes; "
                         "pass it again with --resume")
@@ -148,12 +155,16 @@ def _load_files(data: str, behaviour: str | None, view: str, subject: str | None
 
 
 def _train(args: argparse.Namespace) -> int:
+    import signal
+
+    from emosim.io import check_writable
     from emosim.model.checkpoint import load_checkpoint, save_checkpoint
     from emosim.model.bayes_filter import calibrate_stream
     from emosim.model.config import get_preset
     from emosim.model.posterior import calibrate
-    from emosim.model.train import train
+    from emosim.model.train import StopOnSignals, train
 
+    check_writable(args.out, "--out")  # before the training, not after it
     preset = get_preset(args.preset)
     if args.seed is not None:
         preset = preset.with_(seed=args.seed)
@@ -167,11 +178,23 @@ def _train(args: argparse.Namespace) -> int:
     validation = (_load_clips(args.validation, args.behaviour, args.view, args.subject, args.validation_takes)
                   if args.validation is not None else None)
     resume = None
+    if args.epochs is not None and not args.resume:
+        preset = preset.with_(epochs=args.epochs)  # the checkpoint records the run's target, for --resume
     if args.resume:
         model, state = load_checkpoint(args.out)
+        if args.epochs is not None and state is not None:
+            model.preset = model.preset.with_(epochs=state.epoch + args.epochs)
         resume = (model, state)
         preset = model.preset
-    res = train(clips, preset, view=args.view, epochs=args.epochs, resume=resume, progress=True)
+    with StopOnSignals() as stop:
+        res = train(clips, preset, view=args.view, resume=resume, progress=True, stop=stop,
+                    checkpoint=lambda model, state: save_checkpoint(args.out, model, state),
+                    checkpoint_every=args.checkpoint_every, checkpoint_seconds=args.checkpoint_seconds)
+    if res.stopped:
+        save_checkpoint(args.out, res.model, res.state)
+        print(f"emosim train: stopped by {signal.Signals(stop.signum).name} after epoch {res.state.epoch} of "
+              f"{preset.train.epochs}; checkpoint written to {args.out} (continue with --resume)", file=sys.stderr)
+        return 128 + stop.signum
     m = calibrate_stream(calibrate(res.model, validation), validation) if validation else res.model
     save_checkpoint(args.out, m, res.state)
     print(json.dumps({"model": str(args.out), "clips": len(clips), "mirror": args.mirror, "epochs": res.state.epoch,

@@ -2,7 +2,8 @@
 
 Only tensors and plain Python types are stored, so `torch.load(...,
 weights_only=True)` reads them (no pickled objects, no code execution). The
-write is atomic; a `config.json` with the resolved preset is written beside
+write is atomic and its bytes depend only on the contents (identical runs
+write identical files); a `config.json` with the resolved preset is written beside
 the checkpoint.
 """
 
@@ -51,7 +52,10 @@ def save_checkpoint(path: str | os.PathLike, model: TrainedRNNPB, state: TrainSt
         "train_state": state.state_dict() if state is not None else None,
     }
     with atomic_path(path, suffix=".pt") as tmp:
-        torch.save(payload, tmp)
+        # Through a file object, not the name: given a name, torch.save calls the archive's top folder after
+        # it (here the random temporary name), so identical runs would write different bytes.
+        with open(tmp, "wb") as fh:
+            torch.save(payload, fh)
     if write_config:
         atomic_write_json(path.with_name(path.stem + ".config.json"), payload["config"])
     return path

@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import signal
+import threading
 import time
 from typing import Callable, Sequence
 
@@ -37,7 +39,7 @@ from emosim.model.encoding import Encoder
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB, rho_from_pb
 from emosim.model.trained import TrainedRNNPB, torch_dtype
 
-__all__ = ["TrainState", "TrainResult", "train", "prepare_batch", "initial_rho", "feature_rho"]
+__all__ = ["TrainState", "TrainResult", "StopOnSignals", "train", "prepare_batch", "initial_rho", "feature_rho"]
 
 
 @dataclasses.dataclass
@@ -88,12 +90,56 @@ class TrainState:
 
 @dataclasses.dataclass
 class TrainResult:
-    """What `train` returns: the model, its optimiser state and timings."""
+    """What `train` returns: the model, its optimiser state and timings.
+
+    `stopped` is True when `stop()` ended the run before its last epoch (the
+    likelihood model is then not refitted; a resumed run fits it).
+    """
 
     model: TrainedRNNPB
     state: TrainState
     seconds: float
     final_loss: float
+    stopped: bool = False
+
+
+class StopOnSignals:
+    """Within `with`: the first SIGINT or SIGTERM asks for a stop (call the object: True once asked).
+
+    A second signal acts as it did before (Ctrl-C twice still interrupts at
+    once). Outside the main thread, where Python cannot catch signals, it
+    never asks.
+
+        with StopOnSignals() as stop:
+            result = train(clips, preset, stop=stop)
+    """
+
+    def __init__(self, signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)):
+        self.signals = signals
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum: int, frame) -> None:
+        self.signum = signum
+        self._restore()
+
+    def _restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+    def __enter__(self) -> "StopOnSignals":
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.signals:
+                self._previous[sig] = signal.getsignal(sig)
+                signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._restore()
 
 
 def prepare_batch(encoder: Encoder, clips: Sequence[Clip], dtype: torch.dtype = torch.float32
@@ -266,7 +312,10 @@ def _check_clips(clips: Sequence[Clip]) -> list[str]:
 
 def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epochs: int | None = None,
           resume: tuple[TrainedRNNPB, TrainState] | None = None, progress: bool = False,
-          callback: Callable[[int, float], None] | None = None) -> TrainResult:
+          callback: Callable[[int, float], None] | None = None,
+          checkpoint: Callable[[TrainedRNNPB, TrainState], None] | None = None,
+          checkpoint_every: int = 0, checkpoint_seconds: float = 0.0,
+          stop: Callable[[], bool] | None = None) -> TrainResult:
     """Train one RNNPB on all clips of one behaviour (one PB per clip).
 
     Args:
@@ -278,6 +327,13 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
             the same sequences in the same order.
         progress: show a tqdm bar on stderr.
         callback: called as callback(epoch, cost) after every epoch.
+        checkpoint: called as checkpoint(model, state) every `checkpoint_every`
+            epochs and/or after `checkpoint_seconds` of training since the last
+            call (0 = not by that rule), never after the last epoch (the caller
+            saves the result). What it saves resumes exactly: `resume` from it
+            ends where the uninterrupted run does.
+        stop: polled after every epoch; True ends the run there (`stopped` in
+            the result), e.g. a `StopOnSignals`.
     """
     emotions = _check_clips(clips)
     tc, mc = preset.train, preset.model
@@ -289,6 +345,9 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
     else:
         groups = torch.arange(len(clips))
     n_groups = int(groups.max()) + 1
+    if resume is not None and resume[1] is None:
+        raise ModelError("resume: the checkpoint has no optimiser state (it was not written by training); "
+                         "train a new model instead")
     if resume is None:
         view = view or clips[0].view
         src = [c.upper() if view == "upper" else c for c in clips]
@@ -338,7 +397,9 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         from emosim.progress import progress as bar
 
         it = bar(it, desc=f"train {model.behaviour or ''} {encoder.view}", total=n_epochs, unit="epoch")
-    t0 = time.perf_counter()
+    t0 = last_checkpoint = time.perf_counter()
+    stopped = False
+    last_epoch = state.epoch + n_epochs
     cost = float("nan")
     noise_gen = torch.Generator().manual_seed(int(tc.seed) + 104729 + state.epoch)
     pb_gen = torch.Generator().manual_seed(int(tc.seed) + 15485863 + state.epoch)
@@ -416,6 +477,17 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         state.rng = {name: gen.get_state() for name, gen in gens.items()}
         if callback is not None:
             callback(epoch, cost)
+        if stop is not None and stop() and state.epoch < last_epoch:
+            stopped = True
+            break
+        if checkpoint is not None and state.epoch < last_epoch:
+            now = time.perf_counter()
+            if ((checkpoint_every > 0 and state.epoch % checkpoint_every == 0)
+                    or (checkpoint_seconds > 0 and now - last_checkpoint >= checkpoint_seconds)):
+                checkpoint(model, state)
+                last_checkpoint = time.perf_counter()
+    if stopped:
+        return TrainResult(model=model, state=state, seconds=time.perf_counter() - t0, final_loss=cost, stopped=True)
     from emosim.model.posterior import fit_noise  # posterior builds on this module
 
     # Eq. 1's noise model, on the clean training sequences (a resumed run refits it; its temperature is kept)
