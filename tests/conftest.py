@@ -42,3 +42,13 @@ def short_reference_path(tmp_path_factory) -> Path:
     clip.save(folder / "pride_stand.npz")
     ref = retarget(clip, config=RetargetConfig.fast())
     return ref.save(folder / "pride_stand_ref.npz")
+
+
+@pytest.fixture(scope="session")
+def tiny_net():
+    """A tiny stand RNNPB (3 emotions, hidden 16, 20 epochs on 1 s synthetic clips): the Express-v0 recogniser."""
+    from emosim.data.synth import synth_clip
+    from emosim.model import get_preset, train
+
+    clips = [synth_clip(e, "stand", duration_s=1.0, fps=30.0) for e in ("joy", "sadness", "fear")]
+    return train(clips, get_preset("fast").with_(epochs=20, hidden=16)).model

@@ -12,15 +12,6 @@ from emosim.envs import ExpressEnv
 from emosim.errors import ConfigError
 
 
-@pytest.fixture(scope="module")
-def tiny_net():
-    from emosim.data.synth import synth_clip
-    from emosim.model import get_preset, train
-
-    clips = [synth_clip(e, "stand", duration_s=1.0, fps=30.0) for e in ("joy", "sadness", "fear")]
-    return train(clips, get_preset("fast").with_(epochs=20, hidden=16)).model
-
-
 def test_check_env_and_registration(tiny_net):
     env = gym.make("EmoSim/Express-v0", model=tiny_net, target="sadness", render_mode="rgb_array", width=48, height=32)
     assert env.spec.max_episode_steps == 600

@@ -2,20 +2,40 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_KEYPOINT_SITES, HUMANOID_ROOT_BODY, HUMANOID_TOUCH_SENSORS
 from emosim.errors import ConfigError
 
-__all__ = ["fix_action", "PelvisCameraRenderer", "HumanoidEnvBase"]
+__all__ = ["fix_action", "PelvisCameraRenderer", "HumanoidEnvBase", "JOINT_LIMIT_SLACK_RAD"]
+
+# MuJoCo's joint limits are soft: a joint pushed hard passes its range a little (up to 0.06 rad measured under
+# random full-scale PD actions on Track-v0). The observation bound of a joint angle is its range widened by this;
+# beyond it the observation is clipped (HumanoidEnvBase._bounded_obs).
+JOINT_LIMIT_SLACK_RAD = 0.35
 
 
 def fix_action(action, size: int) -> tuple[np.ndarray, bool]:
-    """(action as float64 in [-1, 1] with NaN -> 0, whether anything was fixed); a wrong shape raises."""
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    """(action as float64 in [-1, 1] with NaN -> 0, whether anything was fixed).
+
+    One check for every environment, as Gymnasium's spaces do it: the action
+    must be numbers (a float, int or unsigned array, list or tensor) of shape
+    exactly (size,); anything else (a (20, 2) array, strings, None, objects)
+    is a ConfigError that names the expected shape. Non-finite and
+    out-of-range values are repaired instead, since a learning agent produces them.
+    """
+    expected = f"expected ({size},) numbers in [-1, 1] (the action_space)"
+    try:
+        a = np.asarray(action)
+    except (ValueError, TypeError):  # ragged nesting
+        raise ConfigError(f"action {type(action).__name__} that is not an array; {expected}") from None
+    if a.dtype.kind not in "fiu":
+        raise ConfigError(f"action of dtype {a.dtype} (shape {a.shape}); {expected}")
     if a.shape != (size,):
-        raise ConfigError(f"action of shape {np.shape(action)}; expected ({size},)")
+        raise ConfigError(f"action of shape {a.shape}; {expected}")
+    a = a.astype(np.float64)
     bad = ~np.isfinite(a) | (np.abs(a) > 1.0)
     if bad.any():
         a = np.clip(np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=-1.0), -1.0, 1.0)
@@ -83,9 +103,34 @@ class HumanoidEnvBase(PelvisCameraRenderer):
         return [d.qpos[2:3], d.qpos[3:7], d.qpos[self._act_qadr], d.qvel,
                 (d.sensordata[self._touch] > 1.0).astype(np.float64)]
 
-    def _proprioception_size(self) -> int:
-        """Length of `_proprioception()`: 1 + 4 + nu + nv + 4."""
-        return 1 + 4 + self.model.nu + self.model.nv + len(self._touch)
+    def _proprioception_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of `_proprioception()`: height unbounded, quaternion in [-1, 1], each joint angle its
+        range +- JOINT_LIMIT_SLACK_RAD (unbounded for a joint without limits), qvel unbounded, contacts in [0, 1]."""
+        m = self.model
+        limited = m.jnt_limited[m.actuator_trnid[:, 0]].astype(bool)
+        q_lo = np.where(limited, self._lo - JOINT_LIMIT_SLACK_RAD, -np.inf)
+        q_hi = np.where(limited, self._hi + JOINT_LIMIT_SLACK_RAD, np.inf)
+        n_touch = len(self._touch)
+        low = np.concatenate([[-np.inf], -np.ones(4), q_lo, np.full(m.nv, -np.inf), np.zeros(n_touch)])
+        high = np.concatenate([[np.inf], np.ones(4), q_hi, np.full(m.nv, np.inf), np.ones(n_touch)])
+        return low, high
+
+    def _set_observation_space(self, low: np.ndarray, high: np.ndarray) -> None:
+        """observation_space = Box(low, high) in float32; `_bounded_obs` keeps observations inside it."""
+        self.observation_space = gym.spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32),
+                                                dtype=np.float32)
+
+    def _bounded_obs(self, parts: list) -> np.ndarray:
+        """The float32 observation from its parts, inside observation_space.
+
+        Only a joint angle can fall outside (every other bounded part holds by
+        construction): past its range by more than JOINT_LIMIT_SLACK_RAD, which
+        the position servos did not reach in any test (at most 0.06 rad); it
+        reads as the bound then. (Track-v0's base="balance" leaves the body's
+        angles unbounded instead: its torques pass the limits far.)
+        """
+        space = self.observation_space
+        return np.clip(np.concatenate(parts).astype(np.float32), space.low, space.high)
 
     def _diverged(self) -> bool:
         """Did the last step blow up (MuJoCo's bad-qacc warning, or non-finite qpos)?"""

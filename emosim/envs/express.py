@@ -46,11 +46,15 @@ class ExpressEnv(HumanoidEnvBase, gym.Env):
 
     Observation (float32): root height (1); root quaternion (4); hinge angles
     (40, rad); joint velocities (46); foot contacts (4); the target PB (P); the
-    recognised PB (P); the recogniser's confidence (1).
+    recognised PB (P); the recogniser's confidence (1). observation_space
+    bounds the quaternion in [-1, 1], each hinge angle to its joint range
+    widened by `JOINT_LIMIT_SLACK_RAD` (an angle beyond reads as the bound),
+    contacts, PBs and the confidence to [0, 1]; height and velocities are unbounded.
 
     Action (Box(-1, 1, (40,))): PD targets around the standing pose, target =
     q_stand + action * action_scale * half range, clipped to the joint range.
-    NaN / out-of-range actions are replaced / clipped (info["action_fixed"]).
+    NaN / out-of-range actions are replaced / clipped (info["action_fixed"]);
+    another shape, or not numbers, is a ConfigError naming the expected shape.
 
     Reward: pb exp(-|pb - pb_target|^2 / (2 sigma^2)) + upright (thorax up-axis
     dot world up, floored at 0) + alive; weighted terms in info["reward_*"], summing
@@ -96,8 +100,9 @@ class ExpressEnv(HumanoidEnvBase, gym.Env):
         else:
             self.target_pb = np.asarray(target, dtype=np.float64).ravel()
             self.target_name = "pb_" + "_".join(f"{v:.2f}" for v in self.target_pb)
-            if self.target_pb.shape != (model.net.pb_size,) or not np.isfinite(self.target_pb).all():
-                raise ConfigError(f"target PB {target!r}: expected {model.net.pb_size} finite values")
+            if (self.target_pb.shape != (model.net.pb_size,) or not np.isfinite(self.target_pb).all()
+                    or (self.target_pb < 0).any() or (self.target_pb > 1).any()):
+                raise ConfigError(f"target PB {target!r}: expected {model.net.pb_size} finite values in [0, 1]")
         self.render_mode, self.width, self.height = render_mode, int(width), int(height)
         self.action_scale, self.sigma = float(action_scale), float(sigma)
         self.fall_height_ratio, self.weights = float(fall_height_ratio), reward_weights
@@ -108,13 +113,13 @@ class ExpressEnv(HumanoidEnvBase, gym.Env):
         P = self.target_pb.size
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        n_obs = self._proprioception_size() + 2 * P + 1
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+        low, high = self._proprioception_bounds()
+        self._set_observation_space(np.concatenate([low, np.zeros(2 * P + 1)]),
+                                    np.concatenate([high, np.ones(2 * P + 1)]))
         self._pb, self._conf, self._emotion = self.net.pb.mean(0), 0.0, None
 
     def _obs(self) -> np.ndarray:
-        parts = self._proprioception() + [self.target_pb, self._pb, [self._conf]]
-        return np.concatenate(parts).astype(np.float32)
+        return self._bounded_obs(self._proprioception() + [self.target_pb, self._pb, [self._conf]])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Stand in the neutral pose (small random joint perturbation); restart the recogniser."""

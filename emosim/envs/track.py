@@ -61,8 +61,15 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
     offset k in `lookahead` the reference k steps ahead: its hinge angles (40),
     its root position minus the current root position (3, m, world) and its
     root quaternion (4); the reference phase in [0, 1] (1); the emotion code
-    (the PB vector given as `pb`, else a one-hot of the reference's emotion over
-    emosim.constants.EMOTIONS).
+    (the PB vector given as `pb`, in [0, 1], else a one-hot of the reference's
+    emotion over emosim.constants.EMOTIONS).
+    observation_space bounds what is bounded: quaternions in [-1, 1], hinge
+    angles in their joint range widened by `JOINT_LIMIT_SLACK_RAD` (MuJoCo's
+    limits are soft; an angle beyond reads as the bound), or the reference's
+    own span where that is wider; contacts, phase and code in [0, 1];
+    heights, velocities and root offsets are unbounded, and so are the body's
+    own hinge angles on base="balance" (its torques pass the soft limits by
+    up to 0.6 rad at the default action scale).
 
     Action (Box(-1, 1, (40,))), by `base`:
 
@@ -76,7 +83,8 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
       so an agent learns corrections (style, accuracy) instead of balance from scratch.
 
     NaN actions are replaced by 0 and out-of-range actions clipped;
-    info["action_fixed"] says so.
+    info["action_fixed"] says so. An action of another shape, or not numbers,
+    is a ConfigError naming the expected shape.
 
     Reward: the weighted sum of pose exp(-2 |q - q_ref|^2), velocity
     exp(-0.1 |qd - qd_ref|^2), end-effector exp(-40 sum |p_e - p_e_ref|^2) (hands
@@ -155,13 +163,25 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
         else:
             emotion = emotion or getattr(reference, "emotion", None)
             self.code = np.array([1.0 if e == emotion else 0.0 for e in EMOTIONS])
-        if not np.isfinite(self.code).all():
-            raise ConfigError(f"pb {pb!r}: expected finite numbers")
+        if not (np.isfinite(self.code).all() and (self.code >= 0).all() and (self.code <= 1).all()):
+            raise ConfigError(f"pb {pb!r}: expected finite numbers in [0, 1] (a PB vector)")
 
         nu = self.model.nu
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32)
-        n_obs = self._proprioception_size() + len(self.lookahead) * (nu + 7) + 1 + self.code.size
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
+        # Joint angles, the body's and the reference's, lie in the joint ranges (+ slack) or the reference's own
+        # span: the body starts each episode in a reference pose, even one past the limits.
+        ref_q = self.qpos_ref[:, self._act_qadr]
+        low, high = self._proprioception_bounds()
+        joints = slice(5, 5 + nu)
+        low[joints], high[joints] = np.minimum(low[joints], ref_q.min(0)), np.maximum(high[joints], ref_q.max(0))
+        ref_lo = np.concatenate([low[joints], np.full(3, -np.inf), -np.ones(4)])
+        ref_hi = np.concatenate([high[joints], np.full(3, np.inf), np.ones(4)])
+        if base == "balance":  # torque residuals on joints with light damping pass the soft limits far (0.6 rad)
+            low[joints], high[joints] = -np.inf, np.inf
+        k = len(self.lookahead)
+        self._set_observation_space(
+            np.concatenate([low, np.tile(ref_lo, k), [0.0], np.zeros(self.code.size)]),
+            np.concatenate([high, np.tile(ref_hi, k), [1.0], np.ones(self.code.size)]))
         self._t = 0
 
     # ----------------------------------------------------------------- helpers
@@ -174,8 +194,8 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
         for k in self.lookahead:
             ref = self.qpos_ref[self._ref_index(k)]
             parts += [ref[self._act_qadr], ref[:3] - d.qpos[:3], ref[3:7]]
-        parts += [np.array([self._t / (self.qpos_ref.shape[0] - 1)]), self.code]
-        return np.concatenate(parts).astype(np.float32)
+        parts += [np.array([self._ref_index() / (self.qpos_ref.shape[0] - 1)]), self.code]
+        return self._bounded_obs(parts)
 
     def _rewards(self) -> dict[str, float]:
         d, t = self.data, self._ref_index()
