@@ -44,8 +44,7 @@ STALE_AGE_S = 24 * 3600.0
 _HOST = hashlib.sha1(socket.gethostname().encode()).hexdigest()[:4]
 _LIVE: set[Path] = set()  # temporaries being written now, removed on SIGTERM / exit
 _LOCK = threading.RLock()  # re-entrant: the SIGTERM handler may run while the main thread holds it
-_HANDLER_INSTALLED = False
-_PREVIOUS: dict[int, Any] = {}  # the handler SIGTERM had before ours, called after the clean-up
+_ATEXIT_REGISTERED = False
 
 
 def new_file_mode() -> int:
@@ -82,29 +81,28 @@ def _remove_live_temps() -> None:
 
 
 def _on_sigterm(signum, frame) -> None:
-    """Remove our temporaries, then do what SIGTERM did before (by default: die of it)."""
+    """Remove our temporaries, then die of SIGTERM as the default action would."""
     _remove_live_temps()
-    previous = _PREVIOUS.get(signum)
-    if callable(previous):
-        previous(signum, frame)
-        return
     signal.signal(signum, signal.SIG_DFL)
     os.kill(os.getpid(), signum)
 
 
-
 def _install_cleanup() -> None:
-    """Once per process, from the main thread: the SIGTERM handler and the exit hook."""
-    global _HANDLER_INSTALLED
-    if _HANDLER_INSTALLED or threading.current_thread() is not threading.main_thread():
+    """From the main thread: the exit hook once, and our SIGTERM handler where SIGTERM would kill outright.
+
+    Only over the default action: a Python handler someone installed (training's
+    StopOnSignals) does not kill the process at once, and an exception or
+    sys.exit from it unwinds through atomic_path's clean-up anyway. Checked on
+    every write, since such a handler puts the default back when it is done.
+    """
+    global _ATEXIT_REGISTERED
+    if threading.current_thread() is not threading.main_thread():
         return
-    _HANDLER_INSTALLED = True
-    atexit.register(_remove_live_temps)
-    previous = signal.getsignal(signal.SIGTERM)
-    if previous is signal.SIG_IGN:  # whoever ignores SIGTERM keeps it ignored
-        return
-    _PREVIOUS[signal.SIGTERM] = previous
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    if not _ATEXIT_REGISTERED:
+        atexit.register(_remove_live_temps)
+        _ATEXIT_REGISTERED = True
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def _temp_pattern(name: str, suffix: str) -> re.Pattern:

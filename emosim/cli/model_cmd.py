@@ -164,6 +164,11 @@ def _train(args: argparse.Namespace) -> int:
     from emosim.model.posterior import calibrate
     from emosim.model.train import StopOnSignals, train
 
+    from emosim.errors import ConfigError
+
+    if args.checkpoint_every < 0 or not args.checkpoint_seconds >= 0:
+        raise ConfigError(f"--checkpoint-every {args.checkpoint_every}, --checkpoint-seconds "
+                          f"{args.checkpoint_seconds}: expected numbers >= 0 (0: off)")
     check_writable(args.out, "--out")  # before the training, not after it
     preset = get_preset(args.preset)
     if args.seed is not None:

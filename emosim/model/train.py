@@ -107,8 +107,8 @@ class StopOnSignals:
     """Within `with`: the first SIGINT or SIGTERM asks for a stop (call the object: True once asked).
 
     A second signal acts as it did before (Ctrl-C twice still interrupts at
-    once). Outside the main thread, where Python cannot catch signals, it
-    never asks.
+    once); an ignored one stays ignored. Outside the main thread, where
+    Python cannot catch signals, it never asks.
 
         with StopOnSignals() as stop:
             result = train(clips, preset, stop=stop)
@@ -134,8 +134,10 @@ class StopOnSignals:
     def __enter__(self) -> "StopOnSignals":
         if threading.current_thread() is threading.main_thread():
             for sig in self.signals:
-                self._previous[sig] = signal.getsignal(sig)
-                signal.signal(sig, self._handle)
+                previous = signal.getsignal(sig)
+                if previous is not signal.SIG_IGN:  # an ignored signal (nohup, a background job) stays ignored
+                    self._previous[sig] = previous
+                    signal.signal(sig, self._handle)
         return self
 
     def __exit__(self, *exc) -> None:
