@@ -160,3 +160,22 @@ def test_every_main_command_writes_0644_under_umask_022(tmp_path, umask022, caps
     assert {".npz", ".pt", ".json", ".mp4", ".gif", ".md"} <= kinds, kinds
     assert {str(p.relative_to(tmp_path)): oct(_mode(p)) for p in files if _mode(p) != 0o644} == {}
     assert [p for p in files if p.name.startswith(".")] == []
+
+
+def test_every_writer_in_the_package_writes_through_an_atomic_temporary():
+    import re
+
+    writer = re.compile(r"torch\.save\(|np\.savez|np\.save\(|\.savefig\(|imwrite\(|write_frames\(|"
+                        r"open\([^)]*['\"][wax]b?['\"]|\.write_text\(|\.write_bytes\(")
+    raw = []
+    for folder in ("emosim", "retarget"):
+        for path in sorted((REPO_ROOT / folder).rglob("*.py")):
+            if path.name == "io.py" and path.parent.name == "emosim":
+                continue
+            lines = path.read_text().splitlines()
+            for i, line in enumerate(lines):
+                if writer.search(line) and not line.lstrip().startswith(('"""', "#")):
+                    # the temporary of emosim.io.atomic_path is named on the call's line or the one beside it
+                    if "tmp" not in " ".join(lines[max(i - 1, 0):i + 2]):
+                        raw.append(f"{path.relative_to(REPO_ROOT)}:{i + 1}: {line.strip()}")
+    assert raw == [], "write these through emosim.io (atomic_path or its helpers):\n" + "\n".join(raw)
