@@ -157,19 +157,19 @@ def _load_files(data: str, behaviour: str | None, view: str, subject: str | None
 def _train(args: argparse.Namespace) -> int:
     import signal
 
+    from emosim.errors import ConfigError
     from emosim.io import check_writable
+
+    if args.checkpoint_every < 0 or not args.checkpoint_seconds >= 0:
+        raise ConfigError(f"--checkpoint-every {args.checkpoint_every}, --checkpoint-seconds "
+                          f"{args.checkpoint_seconds}: expected numbers >= 0 (0: off)")
+    check_writable(args.out, "--out")  # before torch loads and the training runs, not after them
+
     from emosim.model.checkpoint import load_checkpoint, save_checkpoint
     from emosim.model.bayes_filter import calibrate_stream
     from emosim.model.config import get_preset
     from emosim.model.posterior import calibrate
     from emosim.model.train import StopOnSignals, train
-
-    from emosim.errors import ConfigError
-
-    if args.checkpoint_every < 0 or not args.checkpoint_seconds >= 0:
-        raise ConfigError(f"--checkpoint-every {args.checkpoint_every}, --checkpoint-seconds "
-                          f"{args.checkpoint_seconds}: expected numbers >= 0 (0: off)")
-    check_writable(args.out, "--out")  # before the training, not after it
     preset = get_preset(args.preset)
     if args.seed is not None:
         preset = preset.with_(seed=args.seed)
