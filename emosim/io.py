@@ -151,8 +151,8 @@ def remove_stale_temps(path: str | os.PathLike, suffix: str | None = None) -> li
 def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
     """Fail now, with one line, if `path` could not be written later: a folder, or a place we cannot create files in.
 
-    Creates the missing parent folders (as the write would), then creates and
-    removes a probe file beside the target.
+    Creates and removes a probe file in the target's folder, or in the nearest
+    folder above it that exists (the write creates the rest); leaves nothing behind.
     """
     path = Path(path)
     if path.is_dir():
@@ -163,12 +163,11 @@ def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
     if not above.is_dir():
         raise ConfigError(f"{what} {path}: {above} is a file, not a folder")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.probe.")
+        fd, probe = tempfile.mkstemp(dir=above, prefix=f".{path.name}.probe.")
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ConfigError(f"{what} {path}: cannot create files in {path.parent} ({exc.strerror or exc})") from None
+        raise ConfigError(f"{what} {path}: cannot create files in {above} ({exc.strerror or exc})") from None
     return path
 
 

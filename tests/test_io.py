@@ -179,3 +179,16 @@ def test_every_writer_in_the_package_writes_through_an_atomic_temporary():
                     if "tmp" not in " ".join(lines[max(i - 1, 0):i + 2]):
                         raw.append(f"{path.relative_to(REPO_ROOT)}:{i + 1}: {line.strip()}")
     assert raw == [], "write these through emosim.io (atomic_path or its helpers):\n" + "\n".join(raw)
+
+
+def test_check_writable_names_the_problem_and_leaves_nothing(tmp_path):
+    from emosim.errors import ConfigError
+    from emosim.io import check_writable
+
+    assert check_writable(tmp_path / "new" / "deeper" / "x.pt") == tmp_path / "new" / "deeper" / "x.pt"
+    assert list(tmp_path.iterdir()) == []  # no folders made, no probe left
+    (tmp_path / "file.txt").write_text("x")
+    for bad, says in [(tmp_path, "is a folder"), (tmp_path / "file.txt" / "x.pt", "is a file, not a folder"),
+                      ("/proc/x.pt", "cannot create files in /proc")]:
+        with pytest.raises(ConfigError, match=says):
+            check_writable(bad, "--out")
