@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from emosim.errors import ConfigError
+from emosim.geometry import matrix_to_quat, quat_to_matrix as quat_to_matrix_np
 
 __all__ = ["TorchKinematics", "quat_to_matrix", "axis_angle_to_matrix", "matrix_to_quat"]
 
@@ -34,17 +35,6 @@ def quat_to_matrix(quat: torch.Tensor) -> torch.Tensor:
         ],
         dim=-1,
     ).reshape(q.shape[:-1] + (3, 3))
-
-
-def matrix_to_quat(mat: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions (w, x, y, z), w >= 0 (numpy, via MuJoCo)."""
-    mat = np.asarray(mat, dtype=np.float64)
-    flat = mat.reshape(-1, 9)
-    out = np.empty((flat.shape[0], 4))
-    for i, row in enumerate(flat):
-        mujoco.mju_mat2Quat(out[i], row)
-    out *= np.where(out[:, :1] < 0, -1.0, 1.0)
-    return out.reshape(mat.shape[:-2] + (4,))
 
 
 def axis_angle_to_matrix(rotvec: torch.Tensor) -> torch.Tensor:
@@ -118,7 +108,7 @@ class TorchKinematics:
         self.subtree = anc
         self.hinge_body = hinge_body
         self.body_parent = np.asarray(model.body_parentid)
-        r0 = np.stack([_quat_np(q) for q in model.body_quat])
+        r0 = quat_to_matrix_np(model.body_quat)
         self._r0, self._p0 = t(r0), t(model.body_pos)
         depth = np.zeros(model.nbody, dtype=np.int64)
         for b in range(1, model.nbody):
@@ -225,9 +215,3 @@ class TorchKinematics:
         """(T, nq) MuJoCo qpos -> (T, P, 3) world point positions (m)."""
         hinge = qpos[:, torch.as_tensor(self.hinge_qpos, device=self.device)]
         return self.positions(qpos[:, 0:3], quat_to_matrix(qpos[:, 3:7]), hinge)
-
-
-def _quat_np(q: np.ndarray) -> np.ndarray:
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, np.asarray(q, dtype=np.float64))
-    return mat.reshape(3, 3)

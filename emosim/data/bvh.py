@@ -27,12 +27,12 @@ import dataclasses
 import io
 import os
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from emosim.errors import DataError, ParseError
+from emosim.geometry import AXIS_INDEX, euler_to_matrix, matrix_to_euler, orthonormal_frames, rotation_between
 from emosim.io import atomic_write_text
 
 __all__ = [
@@ -58,7 +58,6 @@ __all__ = [
 CHANNEL_NAMES: tuple[str, ...] = (
     "Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation",
 )
-_AXIS = {"X": 0, "Y": 1, "Z": 2}
 #: Metres per file unit.
 #: "cmu" is the CMU mocap conversions' unit, 1/0.45 inch (the ASF length scale).
 UNIT_TO_M: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
@@ -166,7 +165,7 @@ class Bvh:
             values = self.motion[:, sl]
             rot_axes, rot_cols = [], []
             for k, ch in enumerate(joint.channels):
-                axis = _AXIS[ch[0]]
+                axis = AXIS_INDEX[ch[0]]
                 if ch.endswith("position"):
                     trans[:, j, axis] = values[:, k]
                 else:
@@ -204,47 +203,6 @@ class Bvh:
             return self.names.index(name)
         except ValueError:
             raise DataError(f"{self.source or 'bvh'}: no joint {name!r}; joints are {', '.join(self.names)}") from None
-
-
-# ---------------------------------------------------------------- rotations
-def _elementary(axis: int, angle_rad: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    m = np.zeros(angle_rad.shape + (3, 3))
-    a, b = [(1, 2), (2, 0), (0, 1)][axis]
-    m[..., axis, axis] = 1.0
-    m[..., a, a] = c
-    m[..., b, b] = c
-    m[..., a, b] = -s
-    m[..., b, a] = s
-    return m
-
-
-def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:
-    """Intrinsic Euler angles to rotation matrices.
-
-    Args:
-        angles_deg: (..., k) angles in degrees, one column per letter of `order`.
-        order: k axis letters, e.g. "ZXY" for R = Rz @ Rx @ Ry.
-    Returns:
-        (..., 3, 3) rotation matrices.
-    """
-    angles = np.radians(np.asarray(angles_deg, dtype=np.float64))
-    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3))
-    for k, letter in enumerate(order.upper()):
-        out = out @ _elementary(_AXIS[letter], angles[..., k])
-    return np.ascontiguousarray(out)
-
-
-def matrix_to_euler(matrices: np.ndarray, order: str) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) to intrinsic Euler angles (..., 3) in degrees (inverse of `euler_to_matrix`)."""
-    from scipy.spatial.transform import Rotation
-
-    mats = np.asarray(matrices, dtype=np.float64)
-    flat = mats.reshape(-1, 3, 3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # gimbal lock: scipy still returns a valid solution
-        angles = Rotation.from_matrix(flat).as_euler(order.upper(), degrees=True)
-    return angles.reshape(mats.shape[:-2] + (3,))
 
 
 # ------------------------------------------------------------------ parsing
@@ -562,34 +520,6 @@ def to_world_m(positions: np.ndarray, unit: str, up: str) -> np.ndarray:
 
 
 # ------------------------------------------------------ positions -> BVH
-def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Smallest rotations (N, 3, 3) taking unit vectors u (N, 3) onto v (N, 3)."""
-    axis = np.cross(u, v)
-    s = np.linalg.norm(axis, axis=-1)
-    c = np.clip((u * v).sum(-1), -1.0, 1.0)
-    # Antiparallel: rotate by pi about any axis perpendicular to u.
-    perp = np.cross(u, np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
-    axis = np.where((s < 1e-9)[:, None], perp, axis)
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    angle = np.arctan2(s, c)
-    K = np.zeros(axis.shape[:-1] + (3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
-    K = K - np.swapaxes(K, -1, -2)
-    sa, ca = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + sa * K + (1 - ca) * (K @ K)
-
-
-def _triad(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """Orthonormal frames (N, 3, 3) whose columns are a, b-orthogonalised, a x b."""
-    e1 = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b - (b * e1).sum(-1, keepdims=True) * e1
-    nb = np.linalg.norm(b, axis=-1, keepdims=True)
-    if np.any(nb < 1e-9):
-        return None
-    e2 = b / nb
-    return np.stack([e1, e2, np.cross(e1, e2)], axis=-1)
-
-
 def positions_to_bvh(
     positions: np.ndarray,
     names: tuple[str, ...],
@@ -667,8 +597,8 @@ def positions_to_bvh(
             # Twist from the spread of the other children (e.g. left hip - right hip).
             spread_rest = offsets[kids[-1]] - offsets[kids[1]] if len(kids) > 2 else offsets[kids[1]]
             spread_cur = (pos[:, kids[-1]] - pos[:, kids[1]]) if len(kids) > 2 else pos[:, kids[1]] - pos[:, j]
-            f_rest = _triad(rest, np.broadcast_to(spread_rest, (T, 3)))
-            f_cur = _triad(cur, spread_cur)
+            f_rest = orthonormal_frames(rest, np.broadcast_to(spread_rest, (T, 3)))
+            f_cur = orthonormal_frames(cur, spread_cur)
             if f_rest is not None and f_cur is not None:
                 frames = f_cur @ np.swapaxes(f_rest, -1, -2)
             for c in children[j]:
@@ -677,7 +607,7 @@ def positions_to_bvh(
         if frames is None:
             # One child: inherit the parent's twist, then swing the bone onto its direction.
             swung = np.einsum("tab,tb->ta", parent_rot, rest)
-            frames = _rotation_between(swung, cur) @ parent_rot
+            frames = rotation_between(swung, cur) @ parent_rot
         world_rot[:, j] = frames
 
     joints: list[BvhJoint] = []

@@ -10,8 +10,9 @@ import numpy as np
 
 from emosim.constants import (BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, JOINT_NAMES, LABELS, NUM_JOINTS,
                               UPPER_BODY_INDICES, swap_side)
-from emosim.data.skeleton import check_positions, heading_vectors, rotation_z, to_flat, upper_body
+from emosim.data.skeleton import check_positions, heading_vectors, to_flat, upper_body
 from emosim.errors import DataError
+from emosim.geometry import rotation_z
 from emosim.io import atomic_save_npz
 
 __all__ = ["Clip", "check_label"]

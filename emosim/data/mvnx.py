@@ -46,6 +46,7 @@ from emosim.constants import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS
 from emosim.data.clip import Clip
 from emosim.data.skeleton import check_positions
 from emosim.errors import DataError, ParseError, ShapeError
+from emosim.geometry import quat_between, quat_rotate
 from emosim.io import atomic_write_text
 
 __all__ = [
@@ -97,28 +98,6 @@ _ORIGIN_POINTS: dict[str, str] = {
 _SEGMENT_TO_JOINT: dict[str, str] = {seg.lower(): seg.replace("ForeArm", "Forearm") for seg in MVNX_SEGMENTS}
 assert set(_SEGMENT_TO_JOINT.values()) | set(END_POINTS) == set(JOINT_NAMES)
 _TEXT_TAGS = frozenset({"pos_b", "pos_s", "orientation", "position"})
-
-
-def _quat_rotate(quat_wxyz: np.ndarray, vec: np.ndarray) -> np.ndarray:
-    """Rotate vectors (..., 3) by unit quaternions (..., 4) given as w x y z."""
-    w, u = quat_wxyz[..., :1], quat_wxyz[..., 1:]
-    t = 2.0 * np.cross(u, vec)
-    return vec + w * t + np.cross(u, t)
-
-
-def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest-arc unit quaternions (T, 4) w x y z taking unit vector a (3,) onto unit vectors b (T, 3)."""
-    a = np.broadcast_to(a, b.shape)
-    dot = np.sum(a * b, axis=-1)
-    q = np.concatenate([1.0 + dot[:, None], np.cross(a, b)], axis=-1)
-    # Opposite vectors: any half-turn about an axis perpendicular to a.
-    opposite = dot < -1.0 + 1e-9
-    if opposite.any():
-        axis = np.cross(a[0], (1.0, 0.0, 0.0))
-        if np.linalg.norm(axis) < 1e-6:
-            axis = np.cross(a[0], (0.0, 1.0, 0.0))
-        q[opposite] = np.concatenate([[0.0], axis / np.linalg.norm(axis)])
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 class _MvnxReader:
@@ -319,7 +298,7 @@ def load_mvnx(path: str | os.PathLike, emotion: str | None = None, behaviour: st
             if np.any(norm < 1e-9):
                 t = int(np.argmin(norm[:, 0]))
                 raise DataError(f"{path}: zero orientation quaternion of segment {segment} in normal frame {t}")
-            out[:, JOINT_INDEX[joint]] = origin + _quat_rotate(quat / norm, offset)
+            out[:, JOINT_INDEX[joint]] = origin + quat_rotate(quat / norm, offset)
         else:
             along = origin - out[:, JOINT_INDEX[parent]]
             length = np.linalg.norm(along, axis=-1, keepdims=True)
@@ -363,7 +342,7 @@ def write_mvnx(path: str | os.PathLike, clip: Clip) -> Path:
         length = np.linalg.norm(bone, axis=-1)
         ref = np.asarray(_WRITE_END_DIRECTIONS[joint])
         direction = np.where(length[:, None] > 1e-9, bone / np.maximum(length, 1e-9)[:, None], ref)
-        quats[:, MVNX_SEGMENTS.index(segment)] = _quat_between(ref, direction)
+        quats[:, MVNX_SEGMENTS.index(segment)] = quat_between(ref, direction)
         end_points[segment] = (point, float(np.median(length)) * ref)
 
     lines = [

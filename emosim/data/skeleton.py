@@ -16,6 +16,7 @@ from emosim.constants import (
     UPPER_BODY_INDICES,
 )
 from emosim.errors import DataError, ShapeError
+from emosim.geometry import rotation_z  # noqa: F401 (its home is emosim.geometry; kept importable here)
 
 __all__ = [
     "check_positions",
@@ -123,9 +124,3 @@ def heading_angles(positions: np.ndarray) -> np.ndarray:
     """Heading yaw (T,) in radians, 0 when facing +X, counter-clockwise positive."""
     f = heading_vectors(positions)
     return np.arctan2(f[:, 1], f[:, 0])
-
-
-def rotation_z(angle_rad: float) -> np.ndarray:
-    """3x3 rotation about +Z by `angle_rad`."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -35,8 +35,9 @@ import numpy as np
 
 from emosim.constants import ROOT_JOINT, view_index
 from emosim.data.clip import Clip
-from emosim.data.skeleton import heading_angles, rotation_z
+from emosim.data.skeleton import heading_angles
 from emosim.errors import ConfigError, DataError
+from emosim.geometry import rotation_z
 from emosim.model.posterior import likelihood_of, log_prior
 from emosim.model.recognize import FeatureWindow, stream_frames
 from emosim.model.rnnpb import WindowPredictor

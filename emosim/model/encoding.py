@@ -57,6 +57,7 @@ from emosim.data.clip import Clip
 from emosim.data.metrics import STANCE_HEIGHT_TOL_M, STANCE_SPEED_TOL_MPS, stance_contacts
 from emosim.data.skeleton import check_positions, heading_angles
 from emosim.errors import ConfigError, DataError, ShapeError
+from emosim.geometry import rotation_2d
 
 __all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index", "ROOT_MODES",
            "N_CONTACTS"]
@@ -91,12 +92,6 @@ def feature_dim(view: str, contacts: bool = False) -> int:
     return 3 * (_n_joints(view) - 1) + 4 + (N_CONTACTS if contacts else 0)
 
 
-def _rot2(angle: np.ndarray) -> np.ndarray:
-    """(T, 2, 2) rotations by `angle` (T,) radians."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-
-
 def root_start(clip: Clip) -> tuple[float, float, float]:
     """(x_m, y_m, yaw_rad) of the root at frame 0: the `start` that decodes `clip` exactly."""
     r = root_index(clip.view)
@@ -121,7 +116,7 @@ def raw_features(positions: np.ndarray, fps: float, root: str = "velocity") -> n
     r = root_index(view)
     T = pos.shape[0]
     yaw = np.unwrap(heading_angles(pos))
-    rot_inv = _rot2(-yaw)  # world -> heading frame
+    rot_inv = rotation_2d(-yaw)  # world -> heading frame
     root_m = pos[:, r]
     rel = np.delete(pos - root_m[:, None], r, axis=1)  # (T, J-1, 3)
     rel_xy = np.einsum("tij,tkj->tki", rot_inv, rel[..., :2])
@@ -160,11 +155,11 @@ def features_to_positions(features: np.ndarray, fps: float, view: str,
         yaw = start[2] + vel[:, 2]
     else:
         yaw = start[2] + np.concatenate([[0.0], np.cumsum(vel[:-1, 2]) / fps])
-    rot = _rot2(yaw)
+    rot = rotation_2d(yaw)
     root_m = np.zeros((T, 3))
     root_m[:, :2] = start[:2]
     if root == "offset":
-        root_m[:, :2] += vel[:, :2] @ _rot2(np.array([start[2]]))[0].T
+        root_m[:, :2] += vel[:, :2] @ rotation_2d(np.array([start[2]]))[0].T
     elif T > 1:
         step = np.einsum("tij,tj->ti", rot[:-1], vel[:-1, :2]) / fps
         root_m[1:, :2] += np.cumsum(step, axis=0)

@@ -1,4 +1,4 @@
-"""Small vectorised helpers: rotations, easing, band-limited noise, seeding, smooth envelopes."""
+"""Small vectorised helpers: easing, band-limited noise, seeding, smooth envelopes (rotations: `emosim.geometry`)."""
 
 from __future__ import annotations
 
@@ -6,31 +6,7 @@ import zlib
 
 import numpy as np
 
-__all__ = ["rot", "apply_rot", "unit", "minjerk", "smooth_noise", "keyed_rng", "soft_lower", "deg"]
-
-
-def rot(axis: int, angle: np.ndarray) -> np.ndarray:
-    """Rotations (T, 3, 3) about the x (0), y (1) or z (2) axis by `angle` (T,) radians."""
-    a = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    r = np.zeros(a.shape + (3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    r[..., axis, axis] = 1.0
-    r[..., i, i] = c
-    r[..., j, j] = c
-    r[..., i, j] = -s
-    r[..., j, i] = s
-    return r
-
-
-def apply_rot(rot: np.ndarray, vec) -> np.ndarray:
-    """rot (T, 3, 3) @ vec ((3,) or (T, 3)) -> (T, 3)."""
-    v = np.broadcast_to(np.asarray(vec, dtype=np.float64), rot.shape[:-1])
-    return np.einsum("tij,tj->ti", rot, v)
-
-
-def unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+__all__ = ["minjerk", "smooth_noise", "keyed_rng", "soft_lower", "deg"]
 
 
 def minjerk(s: np.ndarray) -> np.ndarray:

@@ -6,9 +6,10 @@ import dataclasses
 
 import numpy as np
 
-from emosim.data.synth._maths import apply_rot, minjerk, rot, soft_lower, unit
+from emosim.data.synth._maths import minjerk, soft_lower
 from emosim.data.synth.body_spec import BodySpec
 from emosim.data.synth.emotion_style import EmotionStyle
+from emosim.geometry import axis_rotation, normalize, rotate
 
 __all__ = ["Feet", "GRID_FPS", "foot_vectors", "leg_ik", "pull_in", "reach_limited_height", "walk_feet"]
 
@@ -30,9 +31,9 @@ class Feet:
 
 def foot_vectors(body: BodySpec, yaw: np.ndarray, pitch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ankle->toe and ankle->heel vectors (T, 3) for a foot at `yaw`, `pitch` (+ = heel up)."""
-    r = rot(2, yaw) @ rot(1, pitch)
-    toe = apply_rot(r, (body.foot_m, 0.0, -body.ankle_height_m))
-    heel = apply_rot(r, (-body.heel_m, 0.0, -body.ankle_height_m))
+    r = axis_rotation(2, yaw) @ axis_rotation(1, pitch)
+    toe = rotate(r, (body.foot_m, 0.0, -body.ankle_height_m))
+    heel = rotate(r, (-body.heel_m, 0.0, -body.ankle_height_m))
     return toe, heel
 
 
@@ -46,9 +47,9 @@ def leg_ik(hip: np.ndarray, ankle: np.ndarray, forward: np.ndarray, thigh: float
     a = (thigh ** 2 - shank ** 2 + d_c ** 2) / (2.0 * d_c)
     h = np.sqrt(np.maximum(thigh ** 2 - a ** 2, 0.0))
     n = forward - (forward * u).sum(-1, keepdims=True) * u
-    n = unit(n)
+    n = normalize(n)
     knee = hip + a * u + h * n
-    ankle_reached = knee + shank * unit(ankle - knee)
+    ankle_reached = knee + shank * normalize(ankle - knee)
     return knee, ankle_reached
 
 

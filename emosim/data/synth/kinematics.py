@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 
 from emosim.constants import JOINT_INDEX, NUM_JOINTS
-from emosim.data.synth._maths import apply_rot, rot, unit
 from emosim.data.synth.body_spec import BodySpec
 from emosim.data.synth.feet import Feet, leg_ik, pull_in
+from emosim.geometry import axis_rotation, normalize, rotate
 
 __all__ = ["Pose", "slice_pose", "build_positions"]
 
@@ -53,19 +53,19 @@ def build_positions(body: BodySpec, pose: Pose) -> np.ndarray:
     """Joint positions (T, 26, 3) from the pose: FK for trunk and arms, IK for the legs."""
     T = pose.pelvis.shape[0]
     out = np.zeros((T, NUM_JOINTS, 3))
-    r_pelvis = rot(2, pose.pelvis_yaw) @ rot(1, pose.pelvis_pitch) @ rot(0, pose.pelvis_roll)
+    r_pelvis = axis_rotation(2, pose.pelvis_yaw) @ axis_rotation(1, pose.pelvis_pitch) @ axis_rotation(0, pose.pelvis_roll)
     out[:, _J["Pelvis"]] = pose.pelvis
 
     # spine: a joint's rotation carries the bone to its child (Pelvis->L5 by the pelvis, ...)
     r = r_pelvis
     parent = pose.pelvis
     for k, (name, length) in enumerate(zip(("L5", "L3", "T12", "T8"), body.spine_m)):
-        parent = parent + apply_rot(r, (0.0, 0.0, length))
+        parent = parent + rotate(r, (0.0, 0.0, length))
         out[:, _J[name]] = parent
-        r = r @ rot(2, pose.spine_yaw[:, k]) @ rot(1, pose.spine_pitch[:, k]) @ rot(0, pose.spine_roll[:, k])
+        r = r @ axis_rotation(2, pose.spine_yaw[:, k]) @ axis_rotation(1, pose.spine_pitch[:, k]) @ axis_rotation(0, pose.spine_roll[:, k])
     r_t8 = r
     t8 = parent
-    neck = t8 + apply_rot(r_t8, (0.0, 0.0, body.t8_neck_m))
+    neck = t8 + rotate(r_t8, (0.0, 0.0, body.t8_neck_m))
     out[:, _J["Neck"]] = neck
     # the neck and head share what the gaze pitch asks beyond the trunk's own lean
     trunk_pitch = np.arctan2(forward_component(neck - pose.pelvis, pose.pelvis_yaw), (neck - pose.pelvis)[:, 2])
@@ -77,45 +77,45 @@ def build_positions(body: BodySpec, pose: Pose) -> np.ndarray:
     neck_pitch = pose.head_pitch_world + lag - np.arctan2(neck_vec[0], neck_vec[2])
     head_pitch = (pose.head_pitch_world - lag * np.linalg.norm(neck_vec) / np.linalg.norm(head_vec)
                   - np.arctan2(head_vec[0], head_vec[2]))
-    r_yaw_t8 = rot(2, pose.pelvis_yaw + pose.spine_yaw.sum(axis=1))
-    r_neck = r_yaw_t8 @ rot(2, 0.4 * pose.head_yaw) @ rot(1, neck_pitch)
-    head = neck + apply_rot(r_neck, neck_vec)
+    r_yaw_t8 = axis_rotation(2, pose.pelvis_yaw + pose.spine_yaw.sum(axis=1))
+    r_neck = r_yaw_t8 @ axis_rotation(2, 0.4 * pose.head_yaw) @ axis_rotation(1, neck_pitch)
+    head = neck + rotate(r_neck, neck_vec)
     out[:, _J["Head"]] = head
-    r_head = r_yaw_t8 @ rot(2, pose.head_yaw) @ rot(1, head_pitch)
-    out[:, _J["HeadTop"]] = head + apply_rot(r_head, head_vec)
+    r_head = r_yaw_t8 @ axis_rotation(2, pose.head_yaw) @ axis_rotation(1, head_pitch)
+    out[:, _J["HeadTop"]] = head + rotate(r_head, head_vec)
 
     # arms: the clavicle follows the thorax; the arm hangs in a frame that turns with the
     # thorax but tilts only partly with it, so a slumped trunk does not swing the hands forward
     for side, sign, names in ((0, -1.0, ("RightShoulder", "RightUpperArm", "RightForearm", "RightHand", "RightHandTip")),
                               (1, 1.0, ("LeftShoulder", "LeftUpperArm", "LeftForearm", "LeftHand", "LeftHandTip"))):
-        sh_root = t8 + apply_rot(r_t8, (0.0, sign * (body.shoulder_half_width_m - body.clavicle_lateral_m), 0.075 * body.height_m))
+        sh_root = t8 + rotate(r_t8, (0.0, sign * (body.shoulder_half_width_m - body.clavicle_lateral_m), 0.075 * body.height_m))
         out[:, _J[names[0]]] = sh_root
-        r_clav = r_t8 @ rot(2, -sign * pose.shoulder_protract[:, side]) @ rot(0, sign * pose.shoulder_raise[:, side])
-        gh = sh_root + apply_rot(r_clav, (-0.004 * body.height_m, sign * body.clavicle_lateral_m, 0.026 * body.height_m))
+        r_clav = r_t8 @ axis_rotation(2, -sign * pose.shoulder_protract[:, side]) @ axis_rotation(0, sign * pose.shoulder_raise[:, side])
+        gh = sh_root + rotate(r_clav, (-0.004 * body.height_m, sign * body.clavicle_lateral_m, 0.026 * body.height_m))
         out[:, _J[names[1]]] = gh
-        r_arm_base = r_yaw_t8 @ rot(1, 0.35 * trunk_pitch)
-        r_ua = (r_arm_base @ rot(1, -pose.arm_flex[:, side]) @ rot(0, sign * pose.arm_abduction[:, side])
-                @ rot(2, -sign * pose.arm_twist[:, side]))
-        elbow = gh + apply_rot(r_ua, (0.0, 0.0, -body.upper_arm_m))
+        r_arm_base = r_yaw_t8 @ axis_rotation(1, 0.35 * trunk_pitch)
+        r_ua = (r_arm_base @ axis_rotation(1, -pose.arm_flex[:, side]) @ axis_rotation(0, sign * pose.arm_abduction[:, side])
+                @ axis_rotation(2, -sign * pose.arm_twist[:, side]))
+        elbow = gh + rotate(r_ua, (0.0, 0.0, -body.upper_arm_m))
         out[:, _J[names[2]]] = elbow
-        r_fa = r_ua @ rot(1, -pose.elbow_flex[:, side])
-        wrist = elbow + apply_rot(r_fa, (0.0, 0.0, -body.forearm_m))
+        r_fa = r_ua @ axis_rotation(1, -pose.elbow_flex[:, side])
+        wrist = elbow + rotate(r_fa, (0.0, 0.0, -body.forearm_m))
         out[:, _J[names[3]]] = wrist
-        r_hand = r_fa @ rot(1, -pose.wrist_flex[:, side])
-        out[:, _J[names[4]]] = wrist + apply_rot(r_hand, (0.0, 0.0, -body.hand_m))
+        r_hand = r_fa @ axis_rotation(1, -pose.wrist_flex[:, side])
+        out[:, _J[names[4]]] = wrist + rotate(r_hand, (0.0, 0.0, -body.hand_m))
 
     # legs
-    fwd_pelvis = apply_rot(r_pelvis, (1.0, 0.0, 0.0))
+    fwd_pelvis = rotate(r_pelvis, (1.0, 0.0, 0.0))
     for side, sign, names in ((0, -1.0, ("RightUpperLeg", "RightLowerLeg", "RightFoot", "RightToe")),
                               (1, 1.0, ("LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe"))):
-        hip = pose.pelvis + apply_rot(r_pelvis, (0.0, sign * body.hip_half_width_m, -body.pelvis_above_hip_m))
+        hip = pose.pelvis + rotate(r_pelvis, (0.0, sign * body.hip_half_width_m, -body.pelvis_above_hip_m))
         ankle_plan = pose.feet.ankle[side]
         toe_plan = pose.feet.toe[side]
         yaw = pose.feet.yaw[side]
         foot_fwd = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=-1)
         w = pose.feet.airborne[side][:, None]
         ankle_plan = ankle_plan + w * (pull_in(hip, ankle_plan, 0.99 * body.leg_m) - ankle_plan)
-        knee, ankle = leg_ik(hip, ankle_plan, unit(fwd_pelvis + foot_fwd), body.thigh_m, body.shank_m)
+        knee, ankle = leg_ik(hip, ankle_plan, normalize(fwd_pelvis + foot_fwd), body.thigh_m, body.shank_m)
         out[:, _J[names[0]]] = hip
         out[:, _J[names[1]]] = knee
         out[:, _J[names[2]]] = ankle

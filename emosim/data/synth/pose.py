@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from emosim.data.synth._maths import apply_rot, deg, rot, smooth_noise
+from emosim.data.synth._maths import deg, smooth_noise
 from emosim.data.synth.body_spec import BodySpec
 from emosim.data.synth.emotion_style import EmotionStyle
 from emosim.data.synth.feet import Feet, foot_vectors, reach_limited_height, walk_feet
 from emosim.data.synth.kinematics import Pose
+from emosim.geometry import axis_rotation, rotate
 
 __all__ = ["walk_pose", "stand_pose"]
 
@@ -101,8 +102,8 @@ def walk_pose(body: BodySpec, style: EmotionStyle, rng: np.random.Generator, sub
     z_nom = (body.ankle_height_m + 0.985 * body.leg_m + body.pelvis_above_hip_m - style.crouch_m
              + style.bounce_m * np.cos(4.0 * np.pi * ms)
              - style.heavy_m * _landing_dip(phase))
-    r_pelvis = rot(2, pelvis_yaw) @ rot(1, pelvis_pitch) @ rot(0, pelvis_roll)
-    hip_offsets = [apply_rot(r_pelvis, (0.0, s * body.hip_half_width_m, -body.pelvis_above_hip_m)) for s in (-1.0, 1.0)]
+    r_pelvis = axis_rotation(2, pelvis_yaw) @ axis_rotation(1, pelvis_pitch) @ axis_rotation(0, pelvis_roll)
+    hip_offsets = [rotate(r_pelvis, (0.0, s * body.hip_half_width_m, -body.pelvis_above_hip_m)) for s in (-1.0, 1.0)]
     z = reach_limited_height(body, hip_offsets, np.stack([x, y], -1), z_nom, feet, t, n_out, 0.997)
 
     lean_speed = deg(2.5) * (speed - 1.3)  # faster walkers lean a little more
@@ -175,8 +176,8 @@ def stand_pose(body: BodySpec, style: EmotionStyle, rng: np.random.Generator, su
     pelvis_yaw = deg(2.0) * noise(0.1)[:, 0]
     pelvis_roll = -deg(2.5) * shift * (style.stand_shift_m / 0.02) ** 0.5 + deg(0.5) * noise(0.2)[:, 0]
     pelvis_pitch = 0.3 * post["trunk"] + deg(1.0) + deg(0.5) * noise(0.2)[:, 0]
-    r_pelvis = rot(2, pelvis_yaw) @ rot(1, pelvis_pitch) @ rot(0, pelvis_roll)
-    hip_offsets = [apply_rot(r_pelvis, (0.0, s * body.hip_half_width_m, -body.pelvis_above_hip_m)) for s in (-1.0, 1.0)]
+    r_pelvis = axis_rotation(2, pelvis_yaw) @ axis_rotation(1, pelvis_pitch) @ axis_rotation(0, pelvis_roll)
+    hip_offsets = [rotate(r_pelvis, (0.0, s * body.hip_half_width_m, -body.pelvis_above_hip_m)) for s in (-1.0, 1.0)]
     z = reach_limited_height(body, hip_offsets, np.stack([x, y], -1), z_nom, feet, t, n_out, 0.9995)
 
     breath = np.sin(2.0 * np.pi * style.stand_breath_hz * t + rng.uniform(0, 2 * np.pi))
