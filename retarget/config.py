@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import typing
+from typing import Any, Literal
 
-from emosim.errors import ConfigError
+from emosim.config_check import check_choices, check_range
 
-__all__ = ["RetargetConfig", "CALIBRATION_MODES"]
+__all__ = ["RetargetConfig", "CALIBRATION_MODES", "CalibrationMode"]
 
 #: "model": scale the humanoid's bones to the performer's (emosim.humanoid.scaled_model);
 #: "none": keep the stock 1.75 m humanoid.
-CALIBRATION_MODES: tuple[str, ...] = ("model", "none")
+CalibrationMode = Literal["model", "none"]
+CALIBRATION_MODES: tuple[str, ...] = typing.get_args(CalibrationMode)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,7 +64,7 @@ class RetargetConfig:
     """
 
     joint_map: str | None = None
-    calibrate: str = "model"
+    calibrate: CalibrationMode = "model"
     iterations: int = 16
     warm_iterations: int = 6
     offset_rounds: int = 3
@@ -84,18 +86,13 @@ class RetargetConfig:
     ground_percentile: float = 2.0
 
     def __post_init__(self) -> None:
-        if self.calibrate not in CALIBRATION_MODES:
-            raise ConfigError(f"unknown calibration mode {self.calibrate!r}; expected one of {', '.join(CALIBRATION_MODES)}")
+        check_choices(self, {"calibrate": "calibration mode"})
         for name in ("iterations", "warm_iterations", "offset_rounds", "min_stance_frames"):
-            if int(getattr(self, name)) < 0:
-                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("w_keypoint", "w_smooth", "w_posture", "w_contact", "w_slide", "w_floor", "w_offset", "w_foot_level", "w_sole_flat",
-                     "contact_height_m", "contact_speed_mps", "warm_fps", "repair_threshold_m"):
-            value = float(getattr(self, name))
-            if not value >= 0:
-                raise ConfigError(f"{name} must be a non-negative number, got {getattr(self, name)!r}")
-        if not 0 <= self.ground_percentile <= 100:
-            raise ConfigError(f"ground_percentile must be in 0..100, got {self.ground_percentile!r}")
+            check_range(name, getattr(self, name), ge=0, integer=True)
+        for name in ("w_keypoint", "w_smooth", "w_posture", "w_contact", "w_slide", "w_floor", "w_offset", "w_foot_level",
+                     "w_sole_flat", "contact_height_m", "contact_speed_mps", "warm_fps", "repair_threshold_m"):
+            check_range(name, getattr(self, name), ge=0)
+        check_range("ground_percentile", self.ground_percentile, ge=0, le=100)
 
     @classmethod
     def fast(cls, **changes: Any) -> "RetargetConfig":

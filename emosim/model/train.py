@@ -377,14 +377,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
                     g_int = {k: g * (tc.interval_cap * n_data / n_int) for k, g in g_int.items()}
             if g_int:
                 grads = {k: g + g_int[k] for k, g in grads.items()}
-        if tc.weight_decay > 0:
-            grads = {k: g + tc.weight_decay * params[k] for k, g in grads.items()}
         if not math.isfinite(cost):
             raise ModelError(f"training diverged at epoch {epoch} (cost {cost}); lower the learning rate")
-        if tc.grad_clip > 0:
-            norm = _grad_norm(grads)
-            if norm > tc.grad_clip:
-                grads = {k: g * (tc.grad_clip / norm) for k, g in grads.items()}
         # ---- weights
         if tc.weight_rule == "paper":
             for k in PARAM_NAMES:

@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
+from typing import Literal
 
 import numpy as np
 
+from emosim.config_check import check_choices, check_range
 from emosim.errors import ConfigError
 from emosim.sim.balance.config import BalanceConfig
 
-__all__ = ["MODES", "PHYSICS_MODES", "Push", "TrackConfig"]
+__all__ = ["MODES", "PHYSICS_MODES", "Mode", "Push", "TrackConfig"]
+
+Mode = Literal["kinematic", "pd", "assist", "balance"]
 
 #: kinematic: qpos set each frame (ground-truth playback); pd: the position servos track the
 #: reference, nothing helps; assist: a residual wrench on the pelvis (PD on the root pose) keeps
 #: the body up; balance: the inverse-dynamics balance controller, motor torques only.
-MODES: tuple[str, ...] = ("kinematic", "pd", "assist", "balance")
+MODES: tuple[str, ...] = typing.get_args(Mode)
 #: The modes that simulate physics.
 PHYSICS_MODES: tuple[str, ...] = ("pd", "assist", "balance")
 
@@ -69,7 +74,7 @@ class TrackConfig:
         initial_state: "reference" (reference state initialisation: pose and velocity of frame 0).
     """
 
-    mode: str = "pd"
+    mode: Mode = "pd"
     fall_height_ratio: float = 0.6
     tilt_limit_deg: float = 60.0
     stop_on_fall: bool = True
@@ -79,26 +84,20 @@ class TrackConfig:
     assist_damping_ratio: float = 1.0
     balance: BalanceConfig = BalanceConfig()
     push: Push | None = None
-    initial_state: str = "reference"
+    initial_state: Literal["reference"] = "reference"
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ConfigError(f"unknown tracking mode {self.mode!r}; expected one of {', '.join(MODES)}")
-        if not 0 < self.fall_height_ratio < 1:
-            raise ConfigError(f"fall_height_ratio {self.fall_height_ratio}: expected a value in (0, 1)")
-        if not 0 < self.tilt_limit_deg <= 180:
-            raise ConfigError(f"tilt_limit_deg {self.tilt_limit_deg}: expected a value in (0, 180]")
-        if not self.tracking_threshold_mm > 0 or not self.tracking_window_s > 0:
-            raise ConfigError(f"tracking_threshold_mm {self.tracking_threshold_mm} and tracking_window_s "
-                              f"{self.tracking_window_s}: expected positive numbers")
-        if self.assist_freq_hz <= 0 or self.assist_damping_ratio < 0:
-            raise ConfigError("assist_freq_hz must be > 0 and assist_damping_ratio >= 0")
+        check_choices(self, {"mode": "tracking mode"})
+        check_range("fall_height_ratio", self.fall_height_ratio, gt=0, lt=1)
+        check_range("tilt_limit_deg", self.tilt_limit_deg, gt=0, le=180)
+        check_range("tracking_threshold_mm", self.tracking_threshold_mm, gt=0)
+        check_range("tracking_window_s", self.tracking_window_s, gt=0)
+        check_range("assist_freq_hz", self.assist_freq_hz, gt=0)
+        check_range("assist_damping_ratio", self.assist_damping_ratio, ge=0)
         if not isinstance(self.balance, BalanceConfig):
             raise ConfigError(f"balance: expected a BalanceConfig, got {type(self.balance).__name__}")
         if self.push is not None and not isinstance(self.push, Push):
             raise ConfigError(f"push: expected a Push or None, got {type(self.push).__name__}")
-        if self.initial_state != "reference":
-            raise ConfigError(f"initial_state {self.initial_state!r}: expected 'reference'")
 
     def replace(self, **changes) -> "TrackConfig":
         """A copy with some fields changed."""
