@@ -4,12 +4,8 @@ Data flows one way: clip (T, 26, 3) -> RNNPB -> clip -> retarget -> reference
 qpos -> PD tracking -> report / video / env.
 """
 
-import os as _os
-
-# mujoco picks its GL backend when first imported; headless EGL unless the user chose one.
-_MUJOCO_GL_DEFAULTED = "MUJOCO_GL" not in _os.environ
-_os.environ.setdefault("MUJOCO_GL", "egl")
-
+# first: mujoco picks its GL backend when first imported; headless EGL unless the user chose one
+from emosim import gl_default  # noqa: F401
 from emosim import constants  # noqa: E402
 from emosim.data.clip import Clip  # noqa: E402
 from emosim.errors import (  # noqa: E402

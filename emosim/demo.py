@@ -10,7 +10,6 @@ static index.html linking everything.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import html
 import time
 from pathlib import Path
@@ -23,12 +22,10 @@ from emosim.data.clip import Clip
 from emosim.data.metrics import emotion_features
 from emosim.errors import DataError
 from emosim.io import atomic_write_json, atomic_write_text
+from emosim.model.cached import train_cached
 from emosim.progress import stage
 
 __all__ = ["DemoConfig", "run_demo", "train_cached"]
-
-_DEMO_VERSION = 1
-
 
 @dataclasses.dataclass(frozen=True)
 class DemoConfig:
@@ -66,33 +63,6 @@ class DemoConfig:
 
 
 # ---------------------------------------------------------------- utilities
-def _digest(clips: list[Clip]) -> str:
-    h = hashlib.sha256()
-    for c in clips:
-        h.update(np.ascontiguousarray(c.positions, dtype=np.float64).tobytes())
-        h.update(f"{c.fps}|{c.emotion}|{c.behaviour}|{c.subject}|{c.take}".encode())
-    return h.hexdigest()[:16]
-
-
-def train_cached(clips: list[Clip], preset, view: str | None = None, use_cache: bool = True, name: str = "model"):
-    """Train an RNNPB, or load it from the cache when the same data and config were trained before.
-
-    Returns (model, info) where info has train_seconds, final_loss, cached.
-    """
-    from emosim.cache import cache_dir, cache_key
-    from emosim.model import load_checkpoint, save_checkpoint, train
-
-    key = cache_key("rnnpb", _DEMO_VERSION, _digest(clips), preset.to_dict(), view)
-    path = cache_dir("models") / f"{name}_{key}.pt"
-    if use_cache and path.is_file():
-        model, _ = load_checkpoint(path)
-        return model, {"cached": True, "checkpoint": str(path), "train_seconds": 0.0, "final_loss": None}
-    result = train(clips, preset, view=view, progress=True)
-    save_checkpoint(path, result.model, result.state)
-    return result.model, {"cached": False, "checkpoint": str(path), "train_seconds": result.seconds,
-                          "final_loss": result.final_loss}
-
-
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3g}"

@@ -9,7 +9,7 @@ import emosim.data.kinect
 import emosim.data.mvnx
 from emosim.data.bvh import read_bvh, write_clip_bvh
 from emosim.data.clip import Clip
-from emosim.data.loaders import RIGS, SUFFIXES, detect_rig, load_bvh, load_clip
+from emosim.data.loaders import LABELLERS, RIGS, SUFFIXES, detect_rig, load_bvh, load_clip, register_labeller
 from emosim.errors import ConfigError, DataError, ParseError
 from test_bvh import GOLDEN, rigid_clip
 
@@ -29,6 +29,24 @@ def test_bvh_written_from_a_clip_is_detected_as_emosim_and_canonical(tmp_path):
     back = load_clip(path)
     assert back.source == str(path) and back.emotion is None  # BVH carries no labels
     assert np.abs(back.positions - clip.positions).max() < 1e-3
+
+
+def test_a_registered_labeller_labels_the_files_of_its_rig_only(tmp_path, monkeypatch):
+    path = write_clip_bvh(tmp_path / "c.bvh", rigid_clip(seed=6).canonicalise())
+    seen = []
+
+    def labeller(clip, where):
+        seen.append(where)
+        return clip.replace(emotion="pride", take=7)
+
+    monkeypatch.delitem(LABELLERS, "emosim", raising=False)  # the registry is restored after the test
+    register_labeller("emosim", labeller)
+    back = load_clip(path)
+    assert (back.emotion, back.take) == ("pride", 7) and seen == [path]
+    assert load_clip(path, rig="infer").emotion is None, "an inferred rig is no dataset's: no labeller"
+    assert "bandai" in LABELLERS, "emosim.data registers the Bandai labeller on import"
+    with pytest.raises(DataError, match="unknown rig 'mixamo'; expected one of bandai, cmu, xsens, emosim"):
+        register_labeller("mixamo", labeller)
 
 
 def test_load_bvh_can_skip_canonicalising(tmp_path):

@@ -10,9 +10,10 @@ import torch
 
 from emosim.constants import EMOTIONS
 from emosim.model.config import RecognitionConfig, fast
-from emosim.model.recognize import StreamingRecognizer, _window, distance_table, recognize
+from emosim.model.recognize import StreamingRecognizer, distance_table, recognize
 from emosim.model.rnnpb import SinglePBGradient
 from emosim.model.train import prepare_batch, train
+from emosim.model.windows import last_window
 
 from rnnpb_toy import toy_clip
 
@@ -42,7 +43,7 @@ def test_recognition_lowers_the_window_error(model):
     cfg = _cfg(max_iterations=80, patience=1000)
     rec = recognize(model, clips, cfg)
     x, _, lengths = prepare_batch(model.encoder, clips, torch.float64)
-    xw, mw = _window(x, None, lengths, cfg.window, cfg.burn_in)
+    xw, mw = last_window(x, None, lengths, cfg.window, cfg.burn_in)
     start = torch.from_numpy(np.log(model.pb.mean(0) / (1 - model.pb.mean(0)))).repeat(2, 1)
     before = model.net.loss_and_grads(xw, start, 1.0, loss="sum", mask=mw, weights=False)[3]
     after = model.net.loss_and_grads(xw, torch.from_numpy(rec.rho), 1.0, loss="sum", mask=mw, weights=False)[3]

@@ -1,5 +1,6 @@
 """Motion data: the Clip type, skeleton helpers, loaders, synthetic data, datasets, metrics."""
 
+from emosim.data import bandai  # noqa: F401 (registers the Bandai takes' labeller with the loaders)
 from emosim.data.bvh import read_bvh, write_bvh, write_clip_bvh
 from emosim.data.clip import Clip
 from emosim.data.dataset import Dataset

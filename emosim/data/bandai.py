@@ -24,6 +24,7 @@ import json
 import os
 from pathlib import Path
 
+from emosim.data.loaders import load_bvh, register_labeller
 from emosim.errors import DataError
 
 __all__ = [
@@ -160,9 +161,14 @@ def label_clip(clip, path: str | os.PathLike):
     return clip.replace(emotion=labels.emotion, behaviour=labels.behaviour, subject=SUBJECT, take=labels.take)
 
 
+def _label_if_bandai(clip, path: Path):
+    return label_clip(clip, path) if is_bandai(path) else clip
+
+
+register_labeller("bandai", _label_if_bandai)
+
+
 def load_bandai(path: str | os.PathLike, unit: str | None = None, up: str | None = None):
     """A canonicalised, labelled `Clip` of a Bandai .bvh (rig "bandai"); source is the path."""
-    from emosim.data.loaders import load_bvh  # loaders imports this module
-
     bandai_labels(path)  # fail on bad labels before parsing
     return label_clip(load_bvh(path, rig="bandai", unit=unit, up=up, canonicalise=True), path)

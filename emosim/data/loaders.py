@@ -5,8 +5,9 @@
   (`emosim.data.rigmap`): the one given, else a shipped map detected from
   the joint names, else one inferred from the skeleton
   (`emosim.data.rigresolve`), converted to metres, Z up, and canonicalised.
-  Files on the Bandai rig with a sidecar .json or a dataset-1_* name also get
-  their emotion / behaviour labels (`emosim.data.bandai`).
+  A file read with a shipped rig that has a registered labeller also gets
+  the labels its dataset gives it (`register_labeller`; `emosim.data.bandai`
+  registers the Bandai takes' emotion / behaviour labels).
 - .mvnx: Xsens MVN XML (`emosim.data.mvnx.load_mvnx`).
 - .csv: Kinect-style skeleton CSV (`emosim.data.kinect.load_kinect_csv`).
 """
@@ -15,10 +16,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from emosim.data import bandai
 from emosim.data.bvh import UNIT_TO_M, Bvh, read_bvh, to_world_m
 from emosim.data.clip import Clip
 from emosim.data.rigmap import RigMap
@@ -26,10 +27,22 @@ from emosim.data.rigresolve import RIGS, ResolvedRig, detect_rig, resolve_rig
 from emosim.data.rigtree import RigTree, rest_pose
 from emosim.errors import DataError
 
-__all__ = ["RIGS", "SUFFIXES", "load_clip", "load_bvh", "load_bvh_with_rig", "bvh_to_clip", "resolved_bvh_to_clip",
-           "detect_rig"]
+__all__ = ["RIGS", "SUFFIXES", "LABELLERS", "load_clip", "load_bvh", "load_bvh_with_rig", "bvh_to_clip",
+           "resolved_bvh_to_clip", "detect_rig", "register_labeller"]
 
 SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".mvnx", ".csv")
+
+#: Clip labellers by rig name: labeller(clip, path) -> the clip with the labels (emotion,
+#: behaviour, subject, take) its dataset gives the file at `path`, or the clip unchanged
+#: when the file is not one of that dataset's. Filled by `register_labeller`.
+LABELLERS: dict[str, Callable[[Clip, Path], Clip]] = {}
+
+
+def register_labeller(rig: str, labeller: Callable[[Clip, Path], Clip]) -> None:
+    """Label every BVH file read with the shipped rig `rig` by `labeller(clip, path)` (see `LABELLERS`)."""
+    if rig not in RIGS:
+        raise DataError(f"register_labeller: unknown rig {rig!r}; expected one of {', '.join(RIGS)}")
+    LABELLERS[rig] = labeller
 
 
 def resolved_bvh_to_clip(bvh: Bvh, resolved: ResolvedRig, fk: tuple[np.ndarray, np.ndarray] | None = None) -> Clip:
@@ -81,15 +94,16 @@ def load_bvh_with_rig(
 ) -> tuple[Clip, ResolvedRig]:
     """Read a BVH file as a canonicalised 26-joint `Clip` and the rig it was read with.
 
-    Files on the Bandai rig named as Bandai takes also get their labels.
-    See `bvh_to_clip` for the arguments.
+    A file read with a shipped (not inferred) rig that has a labeller in
+    `LABELLERS` also gets its labels. See `bvh_to_clip` for the arguments.
     """
     bvh = read_bvh(path)
     fk = bvh.forward_kinematics()
     resolved = resolve_rig(bvh, rig, unit, up, RigTree.from_bvh(bvh, fk))
     clip = resolved_bvh_to_clip(bvh, resolved, fk).canonicalise()
-    if resolved.origin != "inferred" and resolved.rig.name == "bandai" and bandai.is_bandai(path):
-        clip = bandai.label_clip(clip, path)
+    labeller = LABELLERS.get(resolved.rig.name) if resolved.origin != "inferred" else None
+    if labeller is not None:
+        clip = labeller(clip, Path(path))
     return clip, resolved
 
 

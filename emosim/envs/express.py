@@ -28,7 +28,7 @@ class ExpressWeights:
 def default_recognizer_model(behaviour: str = "stand", seed: int = 0):
     """An RNNPB trained (fast preset) on the synthetic clips of `behaviour`, cached on disk."""
     from emosim.data.synth import synth_clip
-    from emosim.demo import train_cached
+    from emosim.model.cached import train_cached
     from emosim.model import get_preset
 
     clips = [synth_clip(e, behaviour, take=k, seed=seed, duration_s=4.0) for e in EMOTIONS for k in (0, 1)]

@@ -1,6 +1,8 @@
-"""Networks trained once and kept: the project's synthetic stand / walk networks, calibrated.
+"""Networks trained once and kept on disk, under $EMOSIM_CACHE/models keyed by everything that changes them.
 
-`synthetic_model` is what a command uses when the user names no checkpoint
+`train_cached` trains any clips with any preset, or loads the network a
+previous call with the same data and config saved (the demo's networks and
+the Express-v0 recogniser). `synthetic_model` is what a command uses when the user names no checkpoint
 (`emosim mirror`): the `fast` preset on the synthetic performer s2's takes
 0 and 1 of every emotion, its posterior's temperatures (batch and stream)
 fitted on takes 4 and 5, saved under $EMOSIM_CACHE/models keyed by everything that changes it.
@@ -8,16 +10,60 @@ fitted on takes 4 and 5, saved under $EMOSIM_CACHE/models keyed by everything th
 
 from __future__ import annotations
 
+import hashlib
+
+import numpy as np
+
 from emosim.constants import EMOTIONS
+from emosim.data.clip import Clip
+from emosim.model.config import Preset
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["synthetic_model", "SYNTHETIC_TRAIN_TAKES", "SYNTHETIC_VALIDATION_TAKES"]
+__all__ = ["synthetic_model", "train_cached", "clips_digest", "SYNTHETIC_TRAIN_TAKES", "SYNTHETIC_VALIDATION_TAKES"]
 
 #: Takes the cached synthetic networks learn from, and those their temperature is fitted on.
 SYNTHETIC_TRAIN_TAKES: tuple[int, ...] = (0, 1)
 SYNTHETIC_VALIDATION_TAKES: tuple[int, ...] = (4, 5)
 
 _VERSION = 1  # bump when training or calibration changes what a cached file holds
+_TRAIN_CACHED_VERSION = 1  # the same, for `train_cached`
+
+
+def clips_digest(clips: list[Clip]) -> str:
+    """16 hex digits of a hash of the clips' positions, rates and labels (the cache key's data part)."""
+    h = hashlib.sha256()
+    for c in clips:
+        h.update(np.ascontiguousarray(c.positions, dtype=np.float64).tobytes())
+        h.update(f"{c.fps}|{c.emotion}|{c.behaviour}|{c.subject}|{c.take}".encode())
+    return h.hexdigest()[:16]
+
+
+def train_cached(clips: list[Clip], preset: Preset, view: str | None = None, use_cache: bool = True,
+                 name: str = "model") -> tuple[TrainedRNNPB, dict]:
+    """Train an RNNPB, or load it from the cache when the same data and config were trained before.
+
+    Args:
+        clips: the training sequences.
+        preset: the model and training config.
+        view: "full", "upper" or None (the clips' own).
+        use_cache: read the cache (the trained network is written either way).
+        name: the checkpoint file's prefix.
+    Returns:
+        (model, info) where info has cached, checkpoint, train_seconds, final_loss.
+    """
+    from emosim.cache import cache_dir, cache_key
+    from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+    from emosim.model.train import train
+
+    key = cache_key("rnnpb", _TRAIN_CACHED_VERSION, clips_digest(clips), preset.to_dict(), view)
+    path = cache_dir("models") / f"{name}_{key}.pt"
+    if use_cache and path.is_file():
+        model, _ = load_checkpoint(path)
+        return model, {"cached": True, "checkpoint": str(path), "train_seconds": 0.0, "final_loss": None}
+    result = train(clips, preset, view=view, progress=True)
+    save_checkpoint(path, result.model, result.state)
+    return result.model, {"cached": False, "checkpoint": str(path), "train_seconds": result.seconds,
+                          "final_loss": result.final_loss}
 
 
 def synthetic_model(behaviour: str, view: str = "full", seed: int = 0, use_cache: bool = True,

@@ -35,11 +35,10 @@ import torch
 from emosim.data.clip import Clip
 from emosim.errors import ConfigError, DataError, ModelError, ShapeError
 from emosim.model.context import as_distribution
-from emosim.model.likelihood import PB_MODES, VAR_FLOOR, LikelihoodModel
-from emosim.model.recognize import _chunks, _window
+from emosim.model.likelihood import PB_MODES, LikelihoodModel
 from emosim.model.rnnpb import rho_from_pb
-from emosim.model.train import prepare_batch
 from emosim.model.trained import TrainedRNNPB
+from emosim.model.windows import chunk_windows, clip_windows, fit_noise
 
 __all__ = ["EmotionPosterior", "bayes", "log_bayes", "emotion_posterior", "sequence_log_likelihood", "region_points",
            "fit_noise", "fit_temperature", "minimise_log_scale", "calibrate", "log_prior", "likelihood_of", "TEMPERATURE_BOUNDS"]
@@ -134,20 +133,11 @@ def region_points(model: TrainedRNNPB, rings: Sequence[int] = (6, 12, 18), seed:
     return names, np.clip(pts, 1e-4, 1 - 1e-4)
 
 
-def _windows(model: TrainedRNNPB, clips: Sequence[Clip]) -> tuple[torch.Tensor, torch.Tensor]:
-    """Recognition windows of the clips: x (L, M, D) and the mask (L-1, M) of counted steps."""
-    if not clips:
-        raise DataError("likelihood: no clips given")
-    cfg = model.preset.recognition
-    x, _, lengths = prepare_batch(model.encoder, clips, model.net.dtype)
-    return _window(x, None, lengths, cfg.window, cfg.burn_in)
-
-
 def _log_density_sums(model: TrainedRNNPB, lik: LikelihoodModel, x: torch.Tensor, mask: torch.Tensor,
                       rho: torch.Tensor) -> np.ndarray:
     """(B,) untempered log-likelihood of each window column x[:, b] run with rho[b] (pieces of `horizon`)."""
     cfg = model.preset.recognition
-    xc, mc, n = _chunks(x, mask, cfg.horizon)
+    xc, mc, n = chunk_windows(x, mask, cfg.horizon)
     r = rho.to(model.net.dtype).repeat_interleave(n, 0)
     y = model.net.predict(xc, r, cfg.alpha)
     ld = lik.log_density(y - xc[1:].double().numpy())  # (steps, B * n)
@@ -168,7 +158,7 @@ def sequence_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.
     pbs = np.atleast_2d(np.asarray(pbs, dtype=np.float64))
     if pbs.shape[1] != model.net.pb_size:
         raise ShapeError("candidate PBs", f"(K, {model.net.pb_size})", pbs.shape)
-    xw, mw = _windows(model, clips)
+    xw, mw = clip_windows(model, clips)
     L, M, D = xw.shape
     K = len(pbs)
     rho = torch.from_numpy(rho_from_pb(pbs))
@@ -278,32 +268,6 @@ def emotion_posterior(model: TrainedRNNPB, clips: Sequence[Clip],
     return EmotionPosterior(emotions=tuple(names), log_likelihood=ll, raw_log_likelihood=raw, log_prior=lp,
                             posterior=bayes(ll, lp), pb=pts[np.arange(E)[None, :], best], temperature=lik.temperature,
                             pb_mode=mode)
-
-
-def fit_noise(model: TrainedRNNPB, clips: Sequence[Clip], pb_mode: str = "centroid") -> LikelihoodModel:
-    """The per-feature residual variance of the training sequences, each run with its own trained PB.
-
-    Args:
-        model: the trained network.
-        clips: its training sequences, in training order (row i of `model.rho` is clip i's PB).
-        pb_mode: stored in the result.
-    Returns:
-        A LikelihoodModel with temperature 1 (not yet calibrated).
-    """
-    if len(clips) != len(model.emotions):
-        raise DataError(f"fit_noise: {len(clips)} clips for {len(model.emotions)} trained PBs; "
-                        "expected the training sequences in training order")
-    xw, mw = _windows(model, clips)
-    cfg = model.preset.recognition
-    xc, mc, n = _chunks(xw, mw, cfg.horizon)
-    y = model.net.predict(xc, model.rho.to(model.net.dtype).repeat_interleave(n, 0), cfg.alpha)
-    r = y - xc[1:].double().numpy()
-    m = mc.double().numpy()[:, :, None]
-    count = float(m.sum())
-    if count < 1:
-        raise DataError("fit_noise: the training windows have no predicted frames")
-    var = np.maximum((r * r * m).sum((0, 1)) / count, VAR_FLOOR)
-    return LikelihoodModel(noise_var=var, pb_mode=pb_mode, n_frames=int(count))
 
 
 def fit_temperature(raw_log_likelihood: np.ndarray, truth: np.ndarray, log_prior_: np.ndarray | None = None,

@@ -29,8 +29,8 @@ from emosim.data.clip import Clip
 from emosim.errors import DataError, ShapeError
 from emosim.model.config import RecognitionConfig
 from emosim.model.rnnpb import SinglePBGradient, pb_from_rho, rho_from_pb
-from emosim.model.train import prepare_batch
 from emosim.model.trained import TrainedRNNPB
+from emosim.model.windows import chunk_windows, last_window, prepare_batch
 
 __all__ = ["Recognition", "recognize", "StreamStep", "StreamingRecognizer", "FeatureWindow", "stream_frames",
            "distance_table"]
@@ -70,44 +70,11 @@ class Recognition:
         return float(np.mean([a == b for a, b in zip(self.labels, truth)])) if truth else float("nan")
 
 
-def _window(x: torch.Tensor, mask: torch.Tensor, lengths: torch.Tensor, window: int, burn_in: int
-            ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Right-aligned last (window + burn_in) frames of each sequence, with a mask of the last `window` steps."""
-    T, B, D = x.shape
-    L = min(int(lengths.max()), window + burn_in)
-    xs = x.new_zeros((L, B, D))
-    ms = x.new_zeros((L - 1, B))
-    for b in range(B):
-        n = int(lengths[b])
-        take = min(n, L)
-        xs[L - take:, b] = x[n - take:n, b]
-        xs[: L - take, b] = x[n - take, b]  # pad at the front with the first frame, masked out
-        steps = min(take - 1, window)
-        ms[L - 1 - steps:, b] = 1.0
-    return xs, ms
-
-
-def _chunks(x: torch.Tensor, mask: torch.Tensor, horizon: int) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """Cut (L, B, D) windows into pieces of `horizon` predicted frames: (horizon+1, B*n, D), mask, n.
-
-    Piece c of sequence b is column b * n + c; the pieces overlap by one frame
-    (the last target of one piece is the first input of the next).
-    """
-    L, B, D = x.shape
-    if horizon <= 0 or horizon >= L - 1:
-        return x, mask, 1
-    starts = list(range(0, L - 1 - horizon + 1, horizon))
-    n = len(starts)
-    xs = torch.stack([x[s:s + horizon + 1] for s in starts], 2).reshape(horizon + 1, B * n, D)
-    ms = torch.stack([mask[s:s + horizon] for s in starts], 2).reshape(horizon, B * n)
-    return xs, ms, n
-
-
 def _pb_grad(model: TrainedRNNPB, x: torch.Tensor, mask: torch.Tensor, rho: torch.Tensor,
              cfg: RecognitionConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """(dC/drho (B, P), cost per sequence (B,)) of the recognition error, pieces summed per sequence."""
     net = model.net
-    xc, mc, n = _chunks(x, mask, cfg.horizon)
+    xc, mc, n = chunk_windows(x, mask, cfg.horizon)
     B = x.shape[1]
     r = rho.to(net.dtype).repeat_interleave(n, 0)
     _, _, drho, per = net.loss_and_grads(xc, r, cfg.alpha, loss=model.preset.train.loss, mask=mc, weights=False)
@@ -142,7 +109,7 @@ def recognize(model: TrainedRNNPB, clips: Sequence[Clip], config: RecognitionCon
     cfg = config or model.preset.recognition
     net, enc = model.net, model.encoder
     x, _, lengths = prepare_batch(enc, clips, net.dtype)
-    xw, mw = _window(x, None, lengths, cfg.window, cfg.burn_in)
+    xw, mw = last_window(x, None, lengths, cfg.window, cfg.burn_in)
     B = xw.shape[1]
     if cfg.init == "best":
         rho = _best_start(model, xw, mw, cfg)

@@ -36,6 +36,7 @@ from emosim.model.config import Preset, TrainConfig
 from emosim.model.encoding import Encoder
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB, rho_from_pb
 from emosim.model.trained import TrainedRNNPB, torch_dtype
+from emosim.model.windows import fit_noise, prepare_batch
 
 __all__ = ["TrainState", "TrainResult", "train", "prepare_batch", "initial_rho", "feature_rho"]
 
@@ -94,28 +95,6 @@ class TrainResult:
     state: TrainState
     seconds: float
     final_loss: float
-
-
-def prepare_batch(encoder: Encoder, clips: Sequence[Clip], dtype: torch.dtype = torch.float32
-                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Encode clips into one time-major batch.
-
-    Returns:
-        x (T_max, B, D), mask (T_max - 1, B) of valid prediction steps (shorter
-        clips are padded with their last frame and masked), lengths (B,).
-    """
-    feats = [encoder.encode(c) for c in clips]
-    lengths = torch.tensor([len(f) for f in feats])
-    if int(lengths.min()) < 2:
-        raise DataError("every training clip needs at least 2 frames at the model rate")
-    T = int(lengths.max())
-    x = np.zeros((T, len(feats), encoder.dim))
-    mask = np.zeros((T - 1, len(feats)))
-    for b, f in enumerate(feats):
-        x[: len(f), b] = f
-        x[len(f):, b] = f[-1]
-        mask[: len(f) - 1, b] = 1.0
-    return torch.from_numpy(x).to(dtype), torch.from_numpy(mask).to(dtype), lengths
 
 
 def initial_rho(n: int, pb_size: int, radius: float, seed: int) -> torch.Tensor:
@@ -410,8 +389,6 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         state.rng = {name: gen.get_state() for name, gen in gens.items()}
         if callback is not None:
             callback(epoch, cost)
-    from emosim.model.posterior import fit_noise  # posterior builds on this module
-
     # Eq. 1's noise model, on the clean training sequences (a resumed run refits it; its temperature is kept)
     noise = fit_noise(model, clips)
     if model.likelihood is not None:

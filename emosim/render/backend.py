@@ -42,9 +42,9 @@ def select_gl_backend() -> str:
     A backend the user set explicitly is kept as is. Must run before mujoco is
     imported to take effect; afterwards it only reports.
     """
-    import emosim
+    from emosim.gl_default import DEFAULTED
 
-    if not getattr(emosim, "_MUJOCO_GL_DEFAULTED", False) or "mujoco" in sys.modules:
+    if not DEFAULTED or "mujoco" in sys.modules:
         return os.environ.get("MUJOCO_GL", "")
     egl_error = probe_backend("egl")
     if egl_error is None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from emosim.contact import convex_hull
-from emosim.sim.balance.reference import box_bottom_corners
+from emosim.sim.balance.model import box_bottom_corners
 
 __all__ = ["plan_com", "halfplanes"]
 

@@ -23,8 +23,8 @@ import numpy as np
 from emosim.constants import HUMANOID_ROOT_BODY
 from emosim.errors import SimulationError
 from emosim.sim.balance.config import BalanceConfig
-from emosim.sim.balance.model import is_balance_model
-from emosim.sim.balance.reference import BOX_FOOT, FOOT_BODIES, ControlReference, box_bottom_corners
+from emosim.sim.balance.model import box_bottom_corners, is_balance_model
+from emosim.sim.balance.reference import BOX_FOOT, FOOT_BODIES, ControlReference
 from emosim.sim.balance.tasks import (
     AngularMomentumTask,
     ComTask,

@@ -26,7 +26,8 @@ import numpy as np
 from emosim.constants import HUMANOID_ROOT_BODY
 from emosim.sim.balance.config import BalanceConfig
 from emosim.sim.balance.controller import pyramid_basis
-from emosim.sim.balance.reference import ControlReference, box_bottom_corners
+from emosim.sim.balance.model import box_bottom_corners
+from emosim.sim.balance.reference import ControlReference
 
 __all__ = ["Feasibility", "reference_feasibility"]
 

@@ -13,10 +13,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from emosim.constants import HUMANOID_FOOT_GEOMS
 from emosim.errors import SimulationError
 from emosim.sim.balance.config import PASSIVE_DAMPING
 
-__all__ = ["balance_spec", "balance_model", "is_balance_model"]
+__all__ = ["balance_spec", "balance_model", "is_balance_model", "box_bottom_corners"]
 
 
 def balance_spec(spec: mujoco.MjSpec | None = None) -> mujoco.MjSpec:
@@ -56,3 +57,10 @@ def is_balance_model(model: mujoco.MjModel) -> bool:
     """Whether every actuator of `model` is a plain motor (gain 1, no bias): ctrl is torque."""
     return bool(model.nu) and bool(np.all(model.actuator_biastype == mujoco.mjtBias.mjBIAS_NONE)) and bool(
         np.allclose(model.actuator_gainprm[:, 0], 1.0))
+
+
+def box_bottom_corners(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Geom ids (4,) of the foot boxes and their bottom corners in the geom frames (4, 4, 3)."""
+    geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in HUMANOID_FOOT_GEOMS])
+    signs = np.array([[sx, sy, -1.0] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
+    return geoms, signs[None] * model.geom_size[geoms][:, None, :]

@@ -11,12 +11,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_ROOT_BODY
+from emosim.constants import HUMANOID_ROOT_BODY
 from emosim.errors import ShapeError
 from emosim.humanoid import finite_difference_qvel
 from emosim.sim.balance.config import BalanceConfig
+from emosim.sim.balance.model import box_bottom_corners
 
-__all__ = ["ControlReference", "box_bottom_corners", "FOOT_BODIES", "TRACKED_BODIES", "BOX_FOOT"]
+__all__ = ["ControlReference", "FOOT_BODIES", "TRACKED_BODIES", "BOX_FOOT"]
 
 #: The foot bodies (the boxes' parents carry the toes), right then left.
 FOOT_BODIES: tuple[str, str] = ("right_foot", "left_foot")
@@ -24,13 +25,6 @@ FOOT_BODIES: tuple[str, str] = ("right_foot", "left_foot")
 TRACKED_BODIES: tuple[str, ...] = (HUMANOID_ROOT_BODY, "thorax") + FOOT_BODIES
 #: Which foot (0 right, 1 left) each of HUMANOID_FOOT_GEOMS belongs to.
 BOX_FOOT: tuple[int, ...] = (0, 0, 1, 1)
-
-
-def box_bottom_corners(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """Geom ids (4,) of the foot boxes and their bottom corners in the geom frames (4, 4, 3)."""
-    geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in HUMANOID_FOOT_GEOMS])
-    signs = np.array([[sx, sy, -1.0] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)])
-    return geoms, signs[None] * model.geom_size[geoms][:, None, :]
 
 
 def _resample(model: mujoco.MjModel, qpos: np.ndarray, fps: float, new_fps: float) -> np.ndarray:
