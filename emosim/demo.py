@@ -27,6 +27,7 @@ from emosim.progress import stage
 
 __all__ = ["DemoConfig", "run_demo", "train_cached"]
 
+
 @dataclasses.dataclass(frozen=True)
 class DemoConfig:
     """What the demo runs.

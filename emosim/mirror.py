@@ -13,11 +13,13 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Any
+import typing
+from typing import Any, Literal
 
 import numpy as np
 
 from emosim.data.clip import Clip
+from emosim.config_check import check_choices
 from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json
 
@@ -28,7 +30,8 @@ __all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "MIN_UPRIG
 DEFAULT_MODE = "balance"
 
 #: How a state distribution becomes the answer's PB (`MirrorConfig.state_pb`).
-STATE_PBS: tuple[str, ...] = ("mean", "map", "sample")
+StatePb = Literal["mean", "map", "sample"]
+STATE_PBS: tuple[str, ...] = typing.get_args(StatePb)
 
 #: Below this mean root speed a clip counts as standing.
 WALK_SPEED_MPS = 0.3
@@ -72,12 +75,11 @@ class MirrorConfig:
     cell_size: tuple[int, int] = (400, 300)
     video_fps: float = 30.0
     fast_retarget: bool = False
-    state_pb: str = "mean"
+    state_pb: StatePb = "mean"
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.state_pb not in STATE_PBS:
-            raise ConfigError(f"unknown state_pb {self.state_pb!r}; expected one of {', '.join(STATE_PBS)}")
+        check_choices(self)
         for name in ("behaviour", "response_behaviour"):
             if getattr(self, name) not in (None, "stand", "walk"):
                 raise ConfigError(f"{name}={getattr(self, name)!r}: expected stand or walk")

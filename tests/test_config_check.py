@@ -9,6 +9,7 @@ import pytest
 
 from emosim.config_check import check_choices, check_range, choices, literal_choices, literal_fields
 from emosim.errors import ConfigError
+from emosim.mirror import MirrorConfig
 from emosim.model.config import ModelConfig, RecognitionConfig, TrainConfig, fast, paper
 from emosim.sim.config import MODES, TrackConfig
 from retarget.config import CALIBRATION_MODES, RetargetConfig
@@ -62,7 +63,7 @@ def test_check_range_accepts_the_bounds_themselves():
     check_range("n", 2.0, ge=2, integer=True)
 
 
-_CONFIGS = [ModelConfig, TrainConfig, RecognitionConfig, TrackConfig, RetargetConfig]
+_CONFIGS = [ModelConfig, TrainConfig, RecognitionConfig, TrackConfig, RetargetConfig, MirrorConfig]
 
 
 @pytest.mark.parametrize("cls", _CONFIGS, ids=lambda c: c.__name__)
@@ -79,7 +80,11 @@ def test_every_literal_field_of_every_config_refuses_an_unknown_value(cls):
 
 
 def test_the_published_tuples_are_the_literals():
+    from emosim.mirror import STATE_PBS
+    from emosim.model.likelihood import PB_MODES, LikelihoodModel
+
     assert MODES == choices(TrackConfig, "mode") == ("kinematic", "pd", "assist", "balance")
+    assert PB_MODES == choices(LikelihoodModel, "pb_mode") and STATE_PBS == choices(MirrorConfig, "state_pb")
     assert CALIBRATION_MODES == choices(RetargetConfig, "calibrate")
     with pytest.raises(ConfigError, match="unknown tracking mode 'walk'; expected one of kinematic, pd, assist, balance"):
         TrackConfig(mode="walk")

@@ -18,16 +18,20 @@ holds the fitted numbers; `emosim.model.posterior` computes with them.
 from __future__ import annotations
 
 import dataclasses
+import typing
+from typing import Literal
 
 import numpy as np
 
+from emosim.config_check import check_choices
 from emosim.errors import ConfigError, ModelError, ShapeError
 
 __all__ = ["LikelihoodModel", "PB_MODES", "VAR_FLOOR"]
 
 #: Where each emotion's likelihood is taken in PB space: at its centroid, or
 #: at the best PB of its region (see `emosim.model.posterior.region_points`).
-PB_MODES: tuple[str, ...] = ("centroid", "region")
+PbMode = Literal["centroid", "region"]
+PB_MODES: tuple[str, ...] = typing.get_args(PbMode)
 
 #: Smallest residual variance (normalised units, i.e. a residual std of 1% of
 #: the feature's spread over the training frames): a feature the network
@@ -57,7 +61,7 @@ class LikelihoodModel:
     noise_var: np.ndarray
     temperature: float = 1.0
     stream_temperature: float | None = None
-    pb_mode: str = "centroid"
+    pb_mode: PbMode = "centroid"
     n_frames: int = 0
     n_validation: int = 0
 
@@ -78,8 +82,7 @@ class LikelihoodModel:
             if not np.isfinite(ts) or ts < 1.0:
                 raise ConfigError(f"stream_temperature={self.stream_temperature}: expected a finite value >= 1")
             object.__setattr__(self, "stream_temperature", ts)
-        if self.pb_mode not in PB_MODES:
-            raise ConfigError(f"unknown pb_mode {self.pb_mode!r}; expected one of {', '.join(PB_MODES)}")
+        check_choices(self)
 
     @property
     def calibrated(self) -> bool:
