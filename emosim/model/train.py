@@ -38,6 +38,7 @@ from emosim.model.config import Preset, TrainConfig
 from emosim.model.encoding import Encoder
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB, rho_from_pb
 from emosim.model.trained import TrainedRNNPB, torch_dtype
+from emosim.model.windows import fit_noise, prepare_batch
 
 __all__ = ["TrainState", "TrainResult", "StopOnSignals", "train", "prepare_batch", "initial_rho", "feature_rho"]
 
@@ -142,28 +143,6 @@ class StopOnSignals:
 
     def __exit__(self, *exc) -> None:
         self._restore()
-
-
-def prepare_batch(encoder: Encoder, clips: Sequence[Clip], dtype: torch.dtype = torch.float32
-                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Encode clips into one time-major batch.
-
-    Returns:
-        x (T_max, B, D), mask (T_max - 1, B) of valid prediction steps (shorter
-        clips are padded with their last frame and masked), lengths (B,).
-    """
-    feats = [encoder.encode(c) for c in clips]
-    lengths = torch.tensor([len(f) for f in feats])
-    if int(lengths.min()) < 2:
-        raise DataError("every training clip needs at least 2 frames at the model rate")
-    T = int(lengths.max())
-    x = np.zeros((T, len(feats), encoder.dim))
-    mask = np.zeros((T - 1, len(feats)))
-    for b, f in enumerate(feats):
-        x[: len(f), b] = f
-        x[len(f):, b] = f[-1]
-        mask[: len(f) - 1, b] = 1.0
-    return torch.from_numpy(x).to(dtype), torch.from_numpy(mask).to(dtype), lengths
 
 
 def initial_rho(n: int, pb_size: int, radius: float, seed: int) -> torch.Tensor:
@@ -440,14 +419,8 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
                     g_int = {k: g * (tc.interval_cap * n_data / n_int) for k, g in g_int.items()}
             if g_int:
                 grads = {k: g + g_int[k] for k, g in grads.items()}
-        if tc.weight_decay > 0:
-            grads = {k: g + tc.weight_decay * params[k] for k, g in grads.items()}
         if not math.isfinite(cost):
             raise ModelError(f"training diverged at epoch {epoch} (cost {cost}); lower the learning rate")
-        if tc.grad_clip > 0:
-            norm = _grad_norm(grads)
-            if norm > tc.grad_clip:
-                grads = {k: g * (tc.grad_clip / norm) for k, g in grads.items()}
         # ---- weights
         if tc.weight_rule == "paper":
             for k in PARAM_NAMES:
@@ -490,8 +463,6 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
                 last_checkpoint = time.perf_counter()
     if stopped:
         return TrainResult(model=model, state=state, seconds=time.perf_counter() - t0, final_loss=cost, stopped=True)
-    from emosim.model.posterior import fit_noise  # posterior builds on this module
-
     # Eq. 1's noise model, on the clean training sequences (a resumed run refits it; its temperature is kept)
     noise = fit_noise(model, clips)
     if model.likelihood is not None:
