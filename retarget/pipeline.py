@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -20,7 +22,7 @@ from retarget.joint_map import JointMap, load_joint_map
 from retarget.reference import Reference
 from retarget.solve import solve_sequence
 
-__all__ = ["retarget", "evaluate", "finite_difference_qvel", "joint_jitter"]
+__all__ = ["retarget", "evaluate", "finite_difference_qvel", "joint_jitter", "reference_from_file"]
 
 
 def joint_jitter(hinge_rad: np.ndarray, fps: float) -> float:
@@ -130,3 +132,23 @@ def evaluate(reference: Reference, model: mujoco.MjModel | None = None) -> dict[
     hinge = reference.hinge_qpos
     out["joints_out_of_range"] = int(((hinge < rng[:, 0] - 1e-9) | (hinge > rng[:, 1] + 1e-9)).sum())
     return out
+
+
+def reference_from_file(path: str | os.PathLike, config: RetargetConfig | None = None):
+    """A retarget.Reference from a reference .npz, or by retargeting any clip file (with `config`, default
+    `RetargetConfig()`); plus its clip (or None)."""
+    path = Path(path)
+    if path.suffix.lower() == ".npz" and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                is_reference = "qpos" in z.files
+        except Exception:
+            is_reference = False
+        if is_reference:
+            return Reference.load(path), None
+    from emosim.data.loaders import load_clip
+    from emosim.progress import stage
+
+    clip = load_clip(path)
+    stage(f"retargeting {path.name} ({clip.n_frames} frames)")
+    return retarget(clip, config=config or RetargetConfig()), clip

@@ -39,9 +39,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("emosim.evaluate", "emosim.render"),
     # products built on them
     ("emosim.envs", "emosim.mirror", "emosim.plots"),
-    # experiment drivers and the demo: they run the whole pipeline
+    # experiment drivers, batches of them and the demo: they run the whole pipeline
     ("emosim.demo", "emosim.demo_contacts", "emosim.model.case_studies", "emosim.model.bayes_studies",
-     "emosim.model.contact_study"),
+     "emosim.model.contact_study", "emosim.batch"),
     # the command line and the package's public face
     ("emosim.cli", "emosim.__main__", "emosim"),
 )

@@ -1,6 +1,6 @@
 """The batch's item: retarget -> track (the modes asked) -> plausibility report, one motion.
 
-It runs the code path of `emosim evaluate`: `emosim.cli.physics_cmd.load_reference` for a
+It runs the code path of `emosim evaluate`: `retarget.pipeline.reference_from_file` for a
 file (a reference .npz as it is, any clip retargeted), `emosim.evaluate.evaluate_reference`
 for the report; a generated motion is generated from its PB first (`emosim.model.generate`).
 """
@@ -82,7 +82,7 @@ def evaluate_item(item: BatchItem, shared: Any) -> dict[str, Any]:
         item: payload kind "clip" (a file) or "generate" (see `emosim.batch.items`).
         shared: {"models": {path: TrainedRNNPB}} for generated items.
     """
-    from emosim.cli.physics_cmd import load_reference
+    from retarget.pipeline import reference_from_file as load_reference
     from emosim.evaluate import evaluate_reference
 
     payload = item.payload

@@ -11,6 +11,16 @@ from pathlib import Path
 __all__ = ["register", "load_reference"]
 
 
+def load_reference(path: Path, config=None):
+    """A retarget.Reference from a reference .npz, or by retargeting any clip file; plus its clip (or None).
+
+    `retarget.pipeline.reference_from_file`, imported when called (the CLI starts without torch).
+    """
+    from retarget.pipeline import reference_from_file
+
+    return reference_from_file(path, config)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the physics commands."""
     from emosim.sim.config import MODES, PHYSICS_MODES
@@ -45,29 +55,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="draw the 26-point skeleton beside or over the humanoid")
     p.add_argument("--caption", default=None, help="caption text (default: emotion, PB and mode)")
     p.set_defaults(func=_render)
-
-
-def load_reference(path: Path, config=None):
-    """A retarget.Reference from a reference .npz, or by retargeting any clip file (with `config`, default
-    `RetargetConfig()`); plus its clip (or None)."""
-    import numpy as np
-
-    from retarget import Reference, RetargetConfig, retarget
-
-    if path.suffix.lower() == ".npz" and path.is_file():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                is_reference = "qpos" in z.files
-        except Exception:
-            is_reference = False
-        if is_reference:
-            return Reference.load(path), None
-    from emosim.data.loaders import load_clip
-    from emosim.progress import stage
-
-    clip = load_clip(path)
-    stage(f"retargeting {path.name} ({clip.n_frames} frames)")
-    return retarget(clip, config=config or RetargetConfig()), clip
 
 
 def _caption(reference, clip, mode: str) -> str:
