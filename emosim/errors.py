@@ -13,6 +13,7 @@ __all__ = [
     "ParseError",
     "RigError",
     "ConfigError",
+    "LimitError",
     "ModelError",
     "RetargetError",
     "SimulationError",
@@ -58,6 +59,15 @@ class RigError(DataError):
 
 class ConfigError(EmosimError, ValueError):
     """An invalid configuration value or preset name."""
+
+
+class LimitError(ConfigError):
+    """An input larger than a limit of `emosim.limits` (frames, joints, seconds, fps, bytes); says how to raise it."""
+
+    def __init__(self, what: str, value: object, limit: object, env: str):
+        self.what, self.value, self.limit, self.env = what, value, limit, env
+        super().__init__(f"{what}: {value} exceeds the limit of {limit} (raise it with the environment variable "
+                         f"{env}=N)")
 
 
 class ModelError(EmosimError):

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from emosim.errors import DataError, ParseError
+from emosim.limits import check_limit, current_limits
 from emosim.io import atomic_write_text
 
 __all__ = [
@@ -203,7 +204,7 @@ class Bvh:
         try:
             return self.names.index(name)
         except ValueError:
-            raise DataError(f"{self.source or 'bvh'}: no joint {name!r}; joints are {', '.join(self.names)}") from None
+            raise DataError(f"{self.source or 'bvh'}: no joint {name!r}; joints are {', '.join(self.names[:50])}{' ...' if len(self.names) > 50 else ''}") from None
 
 
 # ---------------------------------------------------------------- rotations
@@ -290,64 +291,101 @@ class _Tokens:
     def expect(self, value: str, what: str) -> int:
         tok, line = self.next(what)
         if tok != value:
-            raise ParseError(self.path, line, f"expected {what}, got {tok!r}")
+            raise ParseError(self.path, line, f"expected {what}, got {tok[:40]!r}")
         return line
 
 
 def _number(tok: str, line: int, path: str, what: str) -> float:
     if not _NUM.match(tok) or not np.isfinite(float(tok)):
-        raise ParseError(path, line, f"{what}: {tok!r} is not a finite number")
+        raise ParseError(path, line, f"{what}: {tok[:40]!r} is not a finite number")
     return float(tok)
 
 
-def _parse_joint(toks: _Tokens, name: str, parent: int, joints: list[BvhJoint], open_line: int) -> None:
-    path = toks.path
-    toks.expect("{", f"'{{' after joint {name!r}")
-    if any(j.name == name for j in joints):
-        raise ParseError(path, open_line, f"joint name {name!r} appears twice")
-    index = len(joints)
-    joints.append(BvhJoint(name, parent, (0.0, 0.0, 0.0)))
+@dataclasses.dataclass
+class _OpenJoint:
+    """A joint whose '{' has been read and whose '}' has not: the parser's explicit stack entry."""
+
+    name: str
+    index: int
+    parent: int
+    open_line: int
     offset: tuple[float, float, float] | None = None
     channels: tuple[str, ...] | None = None
-    n_end = 0
-    while True:
+    n_end: int = 0
+
+
+def _parse_hierarchy(toks: _Tokens, root: str, root_line: int) -> list[BvhJoint]:
+    """The joints from the ROOT's '{' to its '}', in file order.
+
+    Iterative (an explicit stack, so a 10,000-deep hierarchy needs no
+    recursion) and linear in the number of tokens (names are checked for
+    repeats in a set). More joints than `emosim.limits.Limits.max_joints`
+    raise `LimitError`.
+    """
+    path = toks.path
+    max_joints = current_limits().max_joints
+    joints: list[BvhJoint] = []
+    names: set[str] = set()
+    stack: list[_OpenJoint] = []
+
+    def add(name: str, parent: int, line: int, joint: BvhJoint) -> int:
+        if len(joints) >= max_joints:
+            check_limit("max_joints", len(joints) + 1, f"{path}:{line}: BVH joints")
+        names.add(name)
+        joints.append(joint)
+        return len(joints) - 1
+
+    def open_joint(name: str, parent: int, line: int) -> None:
+        toks.expect("{", f"'{{' after joint {name!r}")
+        if name in names:
+            raise ParseError(path, line, f"joint name {name!r} appears twice")
+        index = add(name, parent, line, BvhJoint(name, parent, (0.0, 0.0, 0.0)))
+        stack.append(_OpenJoint(name, index, parent, line))
+
+    open_joint(root, -1, root_line)
+    while stack:
+        cur = stack[-1]
+        name = cur.name
         tok, line = toks.peek()
         if tok is None or tok == "MOTION":
-            raise ParseError(path, line, f"missing '}}' closing joint {name!r} opened at line {open_line}")
+            raise ParseError(path, line, f"missing '}}' closing joint {name!r} opened at line {cur.open_line}")
         toks.pos += 1
         if tok == "}":
-            break
-        if tok == "OFFSET":
-            if offset is not None:
+            if cur.offset is None:
+                raise ParseError(path, cur.open_line, f"joint {name!r} has no OFFSET")
+            joints[cur.index] = BvhJoint(name, cur.parent, cur.offset, cur.channels or ())
+            stack.pop()
+        elif tok == "OFFSET":
+            if cur.offset is not None:
                 raise ParseError(path, line, f"joint {name!r} has a second OFFSET")
             vals = toks.rest_of_line(line)
             if len(vals) != 3:
                 raise ParseError(path, line, f"OFFSET of joint {name!r} has {len(vals)} values; expected 3")
-            offset = tuple(_number(v, line, path, f"OFFSET of joint {name!r}") for v in vals)  # type: ignore[assignment]
+            cur.offset = tuple(_number(v, line, path, f"OFFSET of joint {name!r}") for v in vals)  # type: ignore[assignment]
         elif tok == "CHANNELS":
-            if channels is not None:
+            if cur.channels is not None:
                 raise ParseError(path, line, f"joint {name!r} has a second CHANNELS line")
             vals = toks.rest_of_line(line)
             if not vals or not vals[0].isdigit():
                 raise ParseError(path, line, f"CHANNELS of joint {name!r}: expected a channel count, got {vals[:1] or 'nothing'}")
-            count, names = int(vals[0]), tuple(vals[1:])
-            if count != len(names):
-                raise ParseError(path, line, f"CHANNELS of joint {name!r} declares {count} channels but lists {len(names)}")
-            for ch in names:
+            count, chans = int(vals[0]), tuple(vals[1:])
+            if count != len(chans):
+                raise ParseError(path, line, f"CHANNELS of joint {name!r} declares {count} channels but lists {len(chans)}")
+            for ch in chans:
                 if ch not in CHANNEL_NAMES:
-                    raise ParseError(path, line, f"unknown channel {ch!r} of joint {name!r}; expected one of {', '.join(CHANNEL_NAMES)}")
-            if len(set(names)) != len(names):
-                raise ParseError(path, line, f"CHANNELS of joint {name!r} repeats a channel: {' '.join(names)}")
-            channels = names
+                    raise ParseError(path, line, f"unknown channel {ch[:40]!r} of joint {name!r}; expected one of {', '.join(CHANNEL_NAMES)}")
+            if len(set(chans)) != len(chans):
+                raise ParseError(path, line, f"CHANNELS of joint {name!r} repeats a channel: {' '.join(chans)}")
+            cur.channels = chans
         elif tok == "JOINT":
             child = " ".join(toks.rest_of_line(line))
             if not child:
                 raise ParseError(path, line, f"JOINT without a name inside joint {name!r}")
-            _parse_joint(toks, child, index, joints, line)
+            open_joint(child, cur.index, line)
         elif tok == "End":
             site, _ = toks.next("'Site' after 'End'")
             if site != "Site":
-                raise ParseError(path, line, f"expected 'End Site', got 'End {site}'")
+                raise ParseError(path, line, f"expected 'End Site', got 'End {site[:40]}'")
             toks.rest_of_line(line)  # some exporters name End Sites; ignore the name
             toks.expect("{", "'{' after End Site")
             tok2, line2 = toks.next("OFFSET in End Site")
@@ -359,17 +397,15 @@ def _parse_joint(toks: _Tokens, name: str, parent: int, joints: list[BvhJoint], 
                 end_offset = tuple(_number(v, line2, path, f"OFFSET of End Site of {name!r}") for v in vals)  # type: ignore[assignment]
                 tok2, line2 = toks.next("'}' closing End Site")
             if tok2 != "}":
-                raise ParseError(path, line2, f"missing '}}' closing End Site of {name!r} (got {tok2!r})")
-            n_end += 1
-            end_name = f"{name}_End" if n_end == 1 else f"{name}_End{n_end}"
-            if any(j.name == end_name for j in joints):
+                raise ParseError(path, line2, f"missing '}}' closing End Site of {name!r} (got {tok2[:40]!r})")
+            cur.n_end += 1
+            end_name = f"{name}_End" if cur.n_end == 1 else f"{name}_End{cur.n_end}"
+            if end_name in names:
                 raise ParseError(path, line, f"End Site name {end_name!r} clashes with a joint of that name")
-            joints.append(BvhJoint(end_name, index, end_offset, (), True))
+            add(end_name, cur.index, line, BvhJoint(end_name, cur.index, end_offset, (), True))
         else:
-            raise ParseError(path, line, f"unknown keyword {tok!r} in joint {name!r}; expected one of OFFSET, CHANNELS, JOINT, End Site, }}")
-    if offset is None:
-        raise ParseError(path, open_line, f"joint {name!r} has no OFFSET")
-    joints[index] = BvhJoint(name, parent, offset, channels or ())
+            raise ParseError(path, line, f"unknown keyword {tok[:40]!r} in joint {name!r}; expected one of OFFSET, CHANNELS, JOINT, End Site, }}")
+    return joints
 
 
 def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Bvh:
@@ -386,29 +422,32 @@ def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Bvh:
     toks = _Tokens(lines, path)
     tok, line = toks.next("'HIERARCHY'")
     if tok != "HIERARCHY":
-        raise ParseError(path, line, f"expected 'HIERARCHY', got {tok!r}")
+        raise ParseError(path, line, f"expected 'HIERARCHY', got {tok[:40]!r}")
     tok, line = toks.next("'ROOT'")
     if tok != "ROOT":
-        raise ParseError(path, line, f"expected 'ROOT', got {tok!r}")
+        raise ParseError(path, line, f"expected 'ROOT', got {tok[:40]!r}")
     root = " ".join(toks.rest_of_line(line))
     if not root:
         raise ParseError(path, line, "ROOT without a name")
-    joints: list[BvhJoint] = []
-    _parse_joint(toks, root, -1, joints, line)
+    joints = _parse_hierarchy(toks, root, line)
     tok, line = toks.peek()
     if tok == "ROOT":
         raise ParseError(path, line, "a second ROOT; only single-skeleton files are supported")
     if tok != "MOTION":
-        raise ParseError(path, line, f"expected 'MOTION' after the hierarchy, got {tok!r}" if tok else "missing 'MOTION' section")
+        raise ParseError(path, line, f"expected 'MOTION' after the hierarchy, got {tok[:40]!r}" if tok else "missing 'MOTION' section")
 
     # MOTION header: "Frames: N" and "Frame Time: dt", each on its own line.
     i = toks.motion_line + 1
     n_frames, i = _header_value(lines, i, "Frames:", path)
     if not re.fullmatch(r"\d+", n_frames):
-        raise ParseError(path, i, f"Frames: expected a non-negative integer, got {n_frames!r}")
+        raise ParseError(path, i, f"Frames: expected a non-negative integer, got {n_frames[:40]!r}")
     frame_time, i = _header_value(lines, i, "Frame Time:", path)
     if not _NUM.match(frame_time) or not 0 < float(frame_time) < np.inf:
-        raise ParseError(path, i, f"Frame Time: expected a positive number of seconds, got {frame_time!r}")
+        raise ParseError(path, i, f"Frame Time: expected a positive number of seconds, got {frame_time[:40]!r}")
+    if float(frame_time) * current_limits().max_fps < 1.0:  # 1 / 4e-324 overflows a float
+        fps_asked = np.float64(1.0) / np.float64(float(frame_time)) if float(frame_time) > 1e-300 else np.inf
+        check_limit("max_fps", float(fps_asked), f"{path}:{i}: Frame Time {frame_time[:40]} s, frames/s")
+    check_limit("max_frames", int(n_frames) if len(n_frames) < 19 else 10**18, f"{path}: Frames")
     n_channels = sum(len(j.channels) for j in joints)
     motion = _parse_frames(lines, i, int(n_frames), n_channels, path)
     return Bvh(tuple(joints), float(frame_time), motion, path)
@@ -448,7 +487,7 @@ def _parse_frames(lines: list[str], start: int, n_frames: int, n_channels: int, 
         for k, (offset, l) in enumerate(rows):
             for tok in l.split():
                 if not _NUM.match(tok):
-                    raise ParseError(path, start + offset + 1, f"frame {k + 1}: {tok!r} is not a number") from None
+                    raise ParseError(path, start + offset + 1, f"frame {k + 1}: {tok[:40]!r} is not a number") from None
         raise
     values = values.reshape(len(rows), n_channels)
     finite = np.isfinite(values)
@@ -482,26 +521,29 @@ def format_bvh(bvh: Bvh, digits: int = 9) -> str:
     out = ["HIERARCHY"]
 
     order: list[int] = []  # file (depth-first) order, which fixes the column order
-
-    def emit(i: int, depth: int) -> None:
+    roots = [i for i, p in enumerate(bvh.parents) if p < 0]
+    if len(roots) != 1:
+        raise DataError(f"{bvh.source or 'bvh'}: {len(roots)} roots; expected exactly one")
+    # Depth-first with an explicit stack (no recursion limit on deep hierarchies):
+    # ("open", i, depth) writes a joint's head and schedules its children, then its "close".
+    stack: list[tuple[str, int, int]] = [("open", roots[0], 0)]
+    while stack:
+        action, i, depth = stack.pop()
         j, pad = bvh.joints[i], "  " * depth
+        if action == "close":
+            out.append(f"{pad}}}")
+            continue
         order.append(i)
         if j.end_site:
             out.extend([f"{pad}End Site", f"{pad}{{", f"{pad}  OFFSET {' '.join(num(v) for v in j.offset)}", f"{pad}}}"])
-            return
+            continue
         out.append(f"{pad}{'ROOT' if j.parent < 0 else 'JOINT'} {j.name}")
         out.append(f"{pad}{{")
         out.append(f"{pad}  OFFSET {' '.join(num(v) for v in j.offset)}")
         if j.channels:
             out.append(f"{pad}  CHANNELS {len(j.channels)} {' '.join(j.channels)}")
-        for c in children[i]:
-            emit(c, depth + 1)
-        out.append(f"{pad}}}")
-
-    roots = [i for i, p in enumerate(bvh.parents) if p < 0]
-    if len(roots) != 1:
-        raise DataError(f"{bvh.source or 'bvh'}: {len(roots)} roots; expected exactly one")
-    emit(roots[0], 0)
+        stack.append(("close", i, depth))
+        stack.extend(("open", c, depth + 1) for c in reversed(children[i]))
     out += ["MOTION", f"Frames: {bvh.n_frames}", f"Frame Time: {bvh.frame_time_s:.{digits}g}"]
     buf = io.StringIO()
     buf.write("\n".join(out) + "\n")

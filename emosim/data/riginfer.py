@@ -84,6 +84,11 @@ TOE_DOWN_M = 0.05
 #: Chain ends that both lie within this fraction of the longest tree path
 #: from where they meet are one limb end (fingers, toes, face).
 CLUSTER_FRACTION = 0.12
+#: Inference gives up on more chain ends, or more limbs after grouping, than these (a human
+#: skeleton with fingers and a face has well under a hundred ends and five limbs); their cost
+#: grows with the square (ends) and the cube (limbs) of the count.
+MAX_ENDS = 256
+MAX_LIMBS = 32
 #: A rig's own end point (End Site, finger tip) counts as head top, hand tip
 #: or toe when it is this many times the default length away; else the default is used.
 END_RANGE = (0.6, 1.6)
@@ -270,6 +275,8 @@ def _missing(limbs: list[_Limb]) -> str:
 
 def _find_limbs(tree: RigTree, names: tuple[JointName, ...], source: str) -> tuple[dict[str, list[_Limb]], str]:
     leaves = list(tree.leaves)
+    if len(leaves) > MAX_ENDS:
+        raise _cannot(source, f"it has {len(leaves)} chain ends; inference reads skeletons with up to {MAX_ENDS}")
     eps = CLUSTER_FRACTION * tree.diameter
     group = list(range(len(leaves)))  # union-find over chain ends
 
@@ -286,6 +293,9 @@ def _find_limbs(tree: RigTree, names: tuple[JointName, ...], source: str) -> tup
             if max(tree.dist(leaves[i], meet), tree.dist(leaves[k], meet)) < eps:
                 group[find(i)] = find(k)
     limbs = [_Limb([l for i, l in enumerate(leaves) if find(i) == r]) for r in sorted({find(i) for i in range(len(leaves))})]
+    if len(limbs) > MAX_LIMBS:
+        raise _cannot(source, f"it has {len(limbs)} separate limbs; inference reads skeletons with up to {MAX_LIMBS} "
+                              "(a human skeleton has five: a head, two arms, two legs)")
     while True:
         for limb in limbs:
             others = [l for o in limbs if o is not limb for l in o.leaves]
