@@ -15,10 +15,18 @@ from emosim.constants import HUMANOID_JOINTS, NUM_JOINTS
 from emosim.errors import DataError
 from emosim.humanoid import fitted_model, fitted_spec
 from emosim.io import atomic_save_npz
+from emosim.limits import check_limit
+from emosim.npzfile import read_npz
 
-__all__ = ["Reference", "FORMAT_VERSION"]
+__all__ = ["Reference", "FORMAT_VERSION", "check_reference"]
 
 FORMAT_VERSION = 1
+
+#: What `Reference.load` reads and the dtype of each (`emosim.npzfile.KINDS`).
+_FIELDS = {"fps": "finite", "view": "str", "source": "str", "config_json": "str", "contacts": "bool",
+           **{name: "finite" for name in ("qpos", "qvel", "site_positions_m", "body_positions_m", "target_positions_m",
+                                          "keypoint_error_m", "sole_height_m", "bone_scales", "body_pos_m",
+                                          "site_pos_m", "contact_points_m")}}
 
 _ARRAYS = ("qpos", "qvel", "site_positions_m", "body_positions_m", "target_positions_m", "contacts",
            "keypoint_error_m", "sole_height_m", "bone_scales", "body_pos_m", "site_pos_m", "contact_points_m")
@@ -83,6 +91,14 @@ class Reference:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "fps", float(self.fps))
+        check_reference(self)
+        if self.view not in ("full", "upper"):
+            raise DataError(f"reference {self.source or '<unnamed>'}: view {self.view[:40]!r}; expected full or upper")
+        for name in _ARRAYS:
+            arr = getattr(self, name)
+            if arr.dtype.kind not in "iufb" or (arr.dtype.kind == "f" and not np.isfinite(arr).all()):
+                raise DataError(f"reference {self.source or '<unnamed>'}: {name} has dtype {arr.dtype} or non-finite "
+                                "values; expected finite real numbers")
 
     @property
     def n_frames(self) -> int:
@@ -121,22 +137,43 @@ class Reference:
     def load(cls, path: str | os.PathLike) -> "Reference":
         """Read a reference written by `save`."""
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"{path}: no such reference file")
+        z = read_npz(path, "reference", _FIELDS, required=_ARRAYS + ("fps", "view", "source", "config_json"),
+                     version=FORMAT_VERSION, version_required=True,
+                     hint="expected a file written by 'emosim retarget'")
+        if z["fps"].ndim != 0:
+            raise DataError(f"{path}: reference field 'fps' has shape {z['fps'].shape}; expected a single number")
         try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = set(_ARRAYS) - set(z.files)
-                if missing:
-                    raise DataError(f"{path}: not an emosim reference, missing {', '.join(sorted(missing))}")
-                version = int(z["format_version"])
-                if version > FORMAT_VERSION:
-                    raise DataError(f"{path}: reference format {version}; this emosim reads up to {FORMAT_VERSION}")
-                return cls(
-                    fps=float(z["fps"]), view=str(z["view"]), source=str(z["source"]),
-                    config=json.loads(str(z["config_json"])),
-                    **{name: z[name] for name in _ARRAYS},
-                )
-        except DataError:
-            raise
-        except Exception as exc:
-            raise DataError(f"{path}: cannot read reference ({exc})") from exc
+            config = json.loads(str(z["config_json"]))
+        except ValueError as exc:
+            raise DataError(f"{path}: reference config_json is not JSON ({str(exc)[:80]})") from None
+        if not isinstance(config, dict):
+            raise DataError(f"{path}: reference config_json holds a {type(config).__name__}; expected an object")
+        try:
+            return cls(fps=float(z["fps"]), view=str(z["view"]), source=str(z["source"]), config=config,
+                       **{name: z[name] for name in _ARRAYS})
+        except DataError as exc:
+            raise DataError(f"{path}: {exc}") from None
+
+
+def check_reference(reference) -> None:
+    """Raise `DataError` unless `reference` (a `Reference` or anything with qpos (T, nq) and fps) can be tracked.
+
+    The frame rate must be positive, finite and within `emosim.limits`, qpos a finite (T, nq) array with
+    T within the frame limit. `Reference` runs this on construction; the tracker's callers may run it
+    on anything else.
+    """
+    name = getattr(reference, "source", "") or "<unnamed>"
+    try:
+        fps = float(reference.fps)
+    except (TypeError, ValueError, AttributeError):
+        raise DataError(f"reference {name}: fps {getattr(reference, 'fps', None)!r:.40}; expected a number") from None
+    if not (np.isfinite(fps) and fps > 0):
+        raise DataError(f"reference {name}: fps {fps!r}; expected a positive frame rate")
+    check_limit("max_fps", fps, f"reference {name}: fps")
+    qpos = np.asarray(reference.qpos)
+    if qpos.ndim != 2 or qpos.shape[0] < 1 or qpos.dtype.kind not in "iuf":
+        raise DataError(f"reference {name}: qpos has shape {qpos.shape} dtype {qpos.dtype}; expected (T, nq) numbers")
+    check_limit("max_frames", int(qpos.shape[0]), f"reference {name}: frames")
+    if not np.isfinite(qpos).all():
+        t = int(np.argwhere(~np.isfinite(qpos))[0][0])
+        raise DataError(f"reference {name}: qpos has non-finite values (first at frame {t}); NaN/inf are refused")

@@ -13,10 +13,15 @@ from emosim.constants import (BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, JOINT_NAMES
 from emosim.data.skeleton import check_positions, heading_vectors, rotation_z, to_flat, upper_body
 from emosim.errors import DataError
 from emosim.io import atomic_save_npz
+from emosim.limits import check_limit, current_limits
+from emosim.npzfile import read_npz
 
 __all__ = ["Clip", "check_label"]
 
 _FORMAT_VERSION = 1
+#: What `Clip.load` reads, and the dtype each field must have (`emosim.npzfile.KINDS`).
+_FIELDS = {"positions": "finite", "fps": "finite", "emotion": "str", "behaviour": "str", "subject": "str",
+           "take": "int", "source": "str", "contacts": "bool"}
 
 
 def check_label(value: str | None, valid: tuple[str, ...], what: str) -> str | None:
@@ -24,6 +29,15 @@ def check_label(value: str | None, valid: tuple[str, ...], what: str) -> str | N
     if value is not None and value not in valid:
         raise DataError(f"unknown {what} {value!r}; expected one of {', '.join(valid)}")
     return value
+
+
+def _check_size(positions: np.ndarray, fps: float, name: str) -> None:
+    """Frames, frame rate and coordinates within `emosim.limits` (a clip 1e306 m away is not motion)."""
+    check_limit("max_frames", int(positions.shape[0]), f"clip {name}: frames")
+    check_limit("max_fps", fps, f"clip {name}: fps")
+    limit = current_limits().max_position_m
+    if positions.size and np.abs(positions).max() > limit:
+        check_limit("max_position_m", float(np.abs(positions).max()), f"clip {name}: largest |coordinate| in m")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -63,6 +77,7 @@ class Clip:
         fps = float(self.fps)
         if not np.isfinite(fps) or fps <= 0:
             raise DataError(f"fps of clip {self.source or '<unnamed>'}: got {self.fps!r}; expected a positive number")
+        _check_size(pos, fps, self.source or "<unnamed>")
         object.__setattr__(self, "fps", fps)
         check_label(self.emotion, LABELS, "emotion")
         check_label(self.behaviour, BEHAVIOURS, "behaviour")
@@ -194,28 +209,22 @@ class Clip:
     def load(cls, path: str | os.PathLike) -> "Clip":
         """Read a clip written by `save` (no pickles are loaded); files without contacts give contacts None."""
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"{path}: no such clip file")
+        z = read_npz(path, "clip", _FIELDS, required=("positions", "fps"), version=_FORMAT_VERSION,
+                     hint="expected a file written by Clip.save or 'emosim data synth'")
+        for key in ("fps", "take"):
+            if key in z and z[key].ndim != 0:
+                raise DataError(f"{path}: clip field {key!r} has shape {z[key].shape}; expected a single number")
+        get = lambda k: str(z[k]) if k in z else ""  # noqa: E731
         try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = {"positions", "fps"} - set(z.files)
-                if missing:
-                    raise DataError(f"{path}: not an emosim clip, missing {', '.join(sorted(missing))}; expected a file written by Clip.save or 'emosim data synth'")
-                version = int(z["format_version"]) if "format_version" in z.files else _FORMAT_VERSION
-                if version > _FORMAT_VERSION:
-                    raise DataError(f"{path}: clip format version {version}; this emosim reads up to {_FORMAT_VERSION}")
-                get = lambda k, d="": str(z[k]) if k in z.files else d  # noqa: E731
-                return cls(
-                    positions=z["positions"],
-                    fps=float(z["fps"]),
-                    emotion=get("emotion") or None,
-                    behaviour=get("behaviour") or None,
-                    subject=get("subject"),
-                    take=int(z["take"]) if "take" in z.files else 0,
-                    source=get("source") or str(path),
-                    contacts=z["contacts"] if "contacts" in z.files else None,
-                )
-        except DataError:
-            raise
-        except Exception as exc:  # zipfile/numpy errors: say which file
-            raise DataError(f"{path}: cannot read clip ({exc})") from exc
+            return cls(
+                positions=z["positions"],
+                fps=float(z["fps"]),
+                emotion=get("emotion") or None,
+                behaviour=get("behaviour") or None,
+                subject=get("subject"),
+                take=int(z["take"]) if "take" in z else 0,
+                source=get("source") or str(path),
+                contacts=z.get("contacts"),
+            )
+        except DataError as exc:
+            raise DataError(f"{path}: {exc}") from None

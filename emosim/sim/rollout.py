@@ -11,6 +11,7 @@ import numpy as np
 from emosim.constants import JOINT_INDEX
 from emosim.errors import DataError
 from emosim.io import atomic_save_npz
+from emosim.npzfile import read_npz
 
 __all__ = ["Rollout", "per_frame_error_mm"]
 
@@ -125,24 +126,19 @@ class Rollout:
     def load(cls, path: str | os.PathLike) -> "Rollout":
         """Read a rollout written by `save`."""
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"{path}: no such rollout file")
-        names = [f.name for f in dataclasses.fields(cls)]
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                missing = [n for n in names if n not in z.files]
-                if missing:
-                    raise DataError(f"{path}: not an emosim rollout, missing {', '.join(missing)}")
-                values = {n: z[n] for n in names}
-        except DataError:
-            raise
-        except Exception as exc:
-            raise DataError(f"{path}: cannot read rollout ({exc})") from exc
         scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
                    "wall_time_s": float, "qp_failures": int, "qp_seconds": float, "fell": bool, "tracking_threshold_mm": float,
-                   "tracking_window_s": float}
+                   "tracking_window_s": float, "time_to_fall_s": float}
+        kinds = {str: "str", float: "float", int: "int", bool: "bool"}
+        names = [f.name for f in dataclasses.fields(cls)]
+        fields = {n: kinds[scalars[n]] if n in scalars else "float" for n in names}
+        values = read_npz(path, "rollout", fields, required=tuple(names))
         for n, kind in scalars.items():
+            if values[n].ndim != 0:
+                raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")
             values[n] = kind(values[n])
+        if not (np.isfinite(values["fps"]) and values["fps"] > 0):
+            raise DataError(f"{path}: rollout fps {values['fps']!r}; expected a positive frame rate")
         fall = float(values["time_to_fall_s"])
         values["time_to_fall_s"] = None if np.isnan(fall) else fall
         return cls(**values)
