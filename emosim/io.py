@@ -6,7 +6,6 @@ A crash or Ctrl-C never leaves half a clip, checkpoint or video behind.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import tempfile
 from pathlib import Path
@@ -45,7 +44,9 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write an object as indented JSON, atomically."""
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    from emosim.jsonout import to_json
+
+    atomic_write_text(path, to_json(obj) + "\n")  # strict JSON: NaN/inf become null, noted under "non_finite"
 
 
 def atomic_save_npz(path: str | os.PathLike, **arrays: Any) -> None:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from emosim.cli.argtypes import int_in, limited_float, seed
+from emosim.jsonout import to_json
 
 __all__ = ["register"]
 
@@ -19,9 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = dsub.add_parser("synth", help="write the embedded synthetic emotional stand/walk clips as .npz")
     p.add_argument("--out", required=True, type=Path, help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--takes", type=int, default=3, help="takes per emotion, behaviour and subject (default 3)")
-    p.add_argument("--duration", type=float, default=5.0, help="seconds per clip (default 5)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
+    p.add_argument("--takes", type=int_in(1, 1000), default=3, help="takes per emotion, behaviour and subject (default 3)")
+    p.add_argument("--duration", type=limited_float("max_seconds"), default=5.0, help="seconds per clip (default 5)")
     p.add_argument("--kinect", action="store_true", help="also write the 30 Hz 9-joint Kinect-style variant")
     p.set_defaults(func=_synth)
 
@@ -111,7 +113,7 @@ def _inspect(args: argparse.Namespace) -> int:
     if args.json:
         if resolved is not None:
             summary["rig"] = resolved.report()
-        print(json.dumps(summary, indent=2))
+        print(to_json(summary))
         return 0
     width = max(len(k) for k in summary)
     for key, value in summary.items():

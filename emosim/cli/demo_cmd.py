@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from emosim.cli.argtypes import seed
+
 __all__ = ["register"]
 
 
@@ -14,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, default=None, help="a folder of mocap files instead of the embedded synthetic data")
     p.add_argument("--out", type=Path, default=Path("renders/demo"), help="output folder (default renders/demo)")
     p.add_argument("--quick", action="store_true", help="the ~1-minute version")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     p.add_argument("--no-cache", action="store_true", help="retrain the networks even if a cached copy exists")
     p.set_defaults(func=_demo)
 

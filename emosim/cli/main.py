@@ -9,19 +9,38 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pickle
 import sys
+import zipfile
 
 from emosim.errors import EmosimError
 
-__all__ = ["main", "build_parser", "COMMAND_MODULES"]
+__all__ = ["main", "build_parser", "one_line", "COMMAND_MODULES"]
 
 #: Modules under emosim.cli that register sub-commands, in --help order.
 COMMAND_MODULES: tuple[str, ...] = ("data_cmd", "model_cmd", "retarget_cmd", "physics_cmd", "mirror_cmd", "demo_cmd")
 
 
+#: Longest error line the CLI prints; longer messages (a hostile file's megabyte token) are cut.
+MAX_ERROR_CHARS = 500
+
+
+def one_line(text: object) -> str:
+    """`text` on one line (whitespace runs become one space), cut to MAX_ERROR_CHARS."""
+    line = " ".join(str(text).split())
+    return line if len(line) <= MAX_ERROR_CHARS else line[: MAX_ERROR_CHARS - 3] + "..."
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (the sub-parsers inherit it)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every available sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="emosim",
         description="Emotion-conditioned human motion: mocap -> RNNPB -> retarget -> MuJoCo physics.",
     )
@@ -44,14 +63,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except EmosimError as exc:
-        print(f"emosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        print(f"emosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args, exc, 2)
+    except OSError as exc:  # unreadable, missing or unwritable path
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        return _fail(args, f"{where}{exc.strerror or exc}", 2)
+    except (zipfile.BadZipFile, pickle.UnpicklingError, UnicodeDecodeError, EOFError, ValueError) as exc:
+        # bad input that reached a library below emosim's own checks (numpy, zipfile, pickle)
+        return _fail(args, f"cannot use the input ({type(exc).__name__}: {exc})", 2)
+    except MemoryError:
+        return _fail(args, "out of memory; the input is too large (see emosim.limits for the size limits)", 1)
     except KeyboardInterrupt:
         print(f"emosim {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _fail(args: argparse.Namespace, message: object, code: int) -> int:
+    """Print `emosim COMMAND: error: MESSAGE` as one line; returns the exit code."""
+    print(one_line(f"emosim {args.command}: error: {message}"), file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

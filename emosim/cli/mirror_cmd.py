@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from emosim.cli.argtypes import limited_float, seed
+from emosim.jsonout import to_json
 
 __all__ = ["register"]
 
@@ -29,12 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the observed behaviour (default: the clip's label, else from its speed)")
     p.add_argument("--respond-with", default=None, choices=("stand", "walk"),
                    help="the humanoid's behaviour (default: the observed one)")
-    p.add_argument("--seconds", type=float, default=None, help="response length (default: the clip's, 2-10 s)")
+    p.add_argument("--seconds", type=limited_float("max_seconds"), default=None, help="response length (default: the clip's, 2-10 s)")
     p.add_argument("--prior", default=None, metavar="DIST", help="prior of the observed emotion, e.g. joy:0.4")
     p.add_argument("--state-pb", default="mean", choices=STATE_PBS,
                    help="the answer's PB: mean (barycentre of the state, a blend), map (the most probable "
                         "emotion's PB) or sample (an emotion drawn from the state, --seed)")
-    p.add_argument("--seed", type=int, default=0, help="the draw of --state-pb sample")
+    p.add_argument("--seed", type=seed, default=0, help="the draw of --state-pb sample")
     p.add_argument("--size", default="400x300", help="WIDTHxHEIGHT of each half of the video (default 400x300)")
     p.add_argument("--fast-retarget", action="store_true", help="few retargeting iterations (previews)")
     p.set_defaults(func=_mirror)
@@ -52,5 +54,5 @@ def _mirror(args: argparse.Namespace) -> int:
     model = load_checkpoint(args.model)[0] if args.model else None
     response = load_checkpoint(args.response_model)[0] if args.response_model else None
     summary = run_mirror(args.clip, args.out, config, model=model, response_model=response)
-    print(json.dumps(summary, indent=2))
+    print(to_json(summary))
     return 0

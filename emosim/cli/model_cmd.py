@@ -3,18 +3,25 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from emosim.cli.argtypes import float_in, int_in, limited_float, seed
+from emosim.jsonout import to_json
 
 __all__ = ["register"]
 
 
 def _ints(text: str) -> tuple[int, ...]:
+    """Comma-separated take numbers, each in [0, 1000]."""
+    take = int_in(0, 1000)
     try:
-        return tuple(int(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated integers, e.g. 0,1") from None
+        values = tuple(take(v) for v in text.split(",") if v.strip()) if len(text) < 200 else ()
+    except argparse.ArgumentTypeError:
+        values = ()
+    if not values:
+        raise argparse.ArgumentTypeError(f"{text[:40]!r}: expected comma-separated integers in [0, 1000], e.g. 0,1")
+    return values
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,12 +34,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--preset", default="fast", choices=("fast", "paper"),
                    help="fast: documented deviations, seconds; paper: Table 1 verbatim (slow)")
     p.add_argument("--out", required=True, type=Path, help="checkpoint to write (.pt)")
-    p.add_argument("--seed", type=int, default=None, help="weight-init seed (default: the preset's)")
-    p.add_argument("--epochs", type=int, default=None, help="epochs (default: the preset's)")
+    p.add_argument("--seed", type=seed, default=None, help="weight-init seed (default: the preset's)")
+    p.add_argument("--epochs", type=int_in(1, 10_000_000), default=None, help="epochs (default: the preset's)")
     p.add_argument("--pb-init", default=None, choices=("circle", "features"),
                    help="initial PB layout: evenly on a circle, or from the data's principal components "
                         "(default: the preset's; see emosim.model.config)")
-    p.add_argument("--interval-prior", type=float, default=None, metavar="W",
+    p.add_argument("--interval-prior", type=float_in(0.0, 1e12, lo_open=False), default=None, metavar="W",
                    help="weight of the interval prior (default: the preset's; fast 100, paper 0 = off; "
                         "see emosim.model.config)")
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
@@ -62,7 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--takes", type=_ints, default=(2, 3), help="synth takes to recognise (default 2,3)")
     p.add_argument("--stream", action="store_true",
                    help="also run frame-by-frame streaming recognition (PB lag and the Bayes filter)")
-    p.add_argument("--switch-rate", type=float, default=0.5, metavar="HZ",
+    p.add_argument("--switch-rate", type=float_in(0.0, 1000.0), default=0.5, metavar="HZ",
                    help="the Bayes filter's expected emotion switches per second (default 0.5)")
     _add_prior_arguments(p, "prior P(S) of the posterior")
     p.add_argument("--pb-mode", default=None, choices=("centroid", "region"),
@@ -80,8 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "the PB is the weighted mean of the emotions' trained PBs (unlisted emotions share "
                         "the rest of 1)")
     _add_prior_arguments(p, "the state S from a context (Eq. 2's P(S|E)) instead of --pb", prior=False)
-    p.add_argument("--seconds", type=float, default=5.0)
-    p.add_argument("--fps", type=float, default=None, help="output rate (default 120 Hz for full view, else the model's)")
+    p.add_argument("--seconds", type=limited_float("max_seconds"), default=5.0, help="clip length (default 5)")
+    p.add_argument("--fps", type=limited_float("max_fps"), default=None,
+                   help="output rate (default 120 Hz for full view, else the model's)")
     p.add_argument("--out", required=True, type=Path, help="folder for the .npz clips")
     p.set_defaults(func=_generate)
 
@@ -174,11 +182,11 @@ def _train(args: argparse.Namespace) -> int:
     res = train(clips, preset, view=args.view, epochs=args.epochs, resume=resume, progress=True)
     m = calibrate_stream(calibrate(res.model, validation), validation) if validation else res.model
     save_checkpoint(args.out, m, res.state)
-    print(json.dumps({"model": str(args.out), "clips": len(clips), "mirror": args.mirror, "epochs": res.state.epoch,
+    print(to_json({"model": str(args.out), "clips": len(clips), "mirror": args.mirror, "epochs": res.state.epoch,
                       "train_seconds": round(res.seconds, 3), "final_loss": res.final_loss,
                       "min_pb_distance": m.min_pb_distance(), "min_centroid_distance": m.min_centroid_distance(),
                       "trained_pb": {n: c.tolist() for n, c in zip(*m.centroids())},
-                      **_likelihood_summary(m)}, indent=2))
+                      **_likelihood_summary(m)}))
     return 0
 
 
@@ -200,7 +208,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     clips = _load_clips(args.data, model.behaviour, model.encoder.view, subject, args.takes)
     model = calibrate_stream(calibrate(model, clips, pb_mode=args.pb_mode), clips)
     save_checkpoint(args.model, model, state)
-    print(json.dumps({"model": str(args.model), "clips": len(clips), **_likelihood_summary(model)}, indent=2))
+    print(to_json({"model": str(args.model), "clips": len(clips), **_likelihood_summary(model)}))
     return 0
 
 
@@ -246,7 +254,7 @@ def _recognize(args: argparse.Namespace) -> int:
         plot_pb_posterior(model, args.plots / "pb_posterior.png", rec.pb, post.posterior, truth=truth)
         out["plots"] = [str(args.plots / "reliability.png"), str(args.plots / "pb_posterior.png")]
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(to_json(out))
         return 0
     line = f"accuracy {out['accuracy']:.3f} (PB nearest)"
     if cal is not None:
@@ -327,5 +335,5 @@ def _generate(args: argparse.Namespace) -> int:
     out = {"written": written, "pb": pbs}
     if state is not None:
         out["state"] = {e: float(w) for e, w in zip(names, state)}
-    print(json.dumps(out, indent=2), file=sys.stdout)
+    print(to_json(out), file=sys.stdout)
     return 0

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 from pathlib import Path
+
+from emosim.cli.argtypes import limited_float
+from emosim.jsonout import to_json
 
 __all__ = ["register", "load_reference"]
 
@@ -40,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=MODES, default="balance",
                    help="balance (physics, default), pd, assist, or kinematic playback of the reference")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480)")
-    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--fps", type=limited_float("max_fps"), default=30.0, help="video frame rate (default 30)")
     p.add_argument("--ghost", choices=("beside", "over", "none"), default="beside",
                    help="draw the 26-point skeleton beside or over the humanoid")
     p.add_argument("--caption", default=None, help="caption text (default: emotion, PB and mode)")
@@ -93,7 +95,7 @@ def _track(args: argparse.Namespace) -> int:
     summary = {"motion": str(args.motion), **rollout_summary(roll, reference.n_frames),
                "physics_steps": roll.physics_steps,
                "steps_per_s": roll.physics_steps / max(roll.wall_time_s, 1e-9)}
-    print(json.dumps(summary, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))
+    print(to_json(summary) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))
     return 0
 
 
@@ -115,7 +117,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         reports.append(evaluate_reference(reference, config, name=path.stem))
     if args.out is not None:
         write_reports(reports, args.out / "REPORT.json", args.out / "REPORT.md")
-    print(json.dumps(reports, indent=2) if args.json else report_markdown(reports), end="" if not args.json else "\n")
+    print(to_json(reports) if args.json else report_markdown(reports), end="" if not args.json else "\n")
     return 0
 
 

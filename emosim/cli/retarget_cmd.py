@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
+
+from emosim.cli.argtypes import int_in
+from emosim.jsonout import to_json
 
 __all__ = ["register"]
 
@@ -18,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--map", default=None, help="joint map: full, upper or a JSON file (default: by the clip's view)")
     p.add_argument("--calibrate", default="model", choices=("model", "none"),
                    help="scale the humanoid to the performer's bones (model, default) or keep it as is")
-    p.add_argument("--iterations", type=int, default=None, help="whole-sequence iterations (default: RetargetConfig)")
+    p.add_argument("--iterations", type=int_in(1, 1_000_000), default=None, help="whole-sequence iterations (default: RetargetConfig)")
     p.add_argument("--fast", action="store_true", help="few iterations (preview quality)")
     p.add_argument("--json", action="store_true", help="print the quality figures as JSON")
     p.set_defaults(func=_retarget)
@@ -60,7 +62,7 @@ def _retarget(args: argparse.Namespace) -> int:
     figures["out"] = str(args.out)
     atomic_write_json(args.out.with_suffix(".json"), {"config": reference.config, "figures": figures})
     if args.json:
-        print(json.dumps(figures, indent=2))
+        print(to_json(figures))
     else:
         print(f"{args.out}: {figures['frames']} frames, keypoint error mean {figures['mean_error_mm']:.1f} mm "
               f"(max {figures['max_error_mm']:.1f}), jitter {figures['jitter_rad_s2_mean']:.1f} rad/s^2, "

@@ -18,6 +18,7 @@ from emosim.constants import BONES, NUM_JOINTS, UPPER_BODY_BONES
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_lengths
 from emosim.errors import ConfigError, ShapeError
+from emosim.limits import check_limit
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.trained import TrainedRNNPB
 
@@ -135,6 +136,13 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
     """
     if not np.isfinite(seconds) or seconds <= 0:
         raise ConfigError(f"seconds={seconds}: expected a positive length")
+    if out_fps is not None and not (np.isfinite(out_fps) and out_fps > 0):
+        raise ConfigError(f"out_fps={out_fps}: expected a positive frame rate")
+    check_limit("max_seconds", float(seconds), "generate: seconds")
+    rate = float(out_fps or model.encoder.fps)
+    check_limit("max_fps", rate, "generate: fps")
+    check_limit("max_frames", int(seconds * max(rate, model.encoder.fps)) + 1,
+                f"generate: frames ({seconds:g} s at {rate:g} fps)")
     n = int(round(seconds * model.encoder.fps)) + 1
     feats = generate_features(model, pb, n, init)
     if emotion is None:

@@ -40,14 +40,21 @@ class CameraConfig:
     lookat_offset_m: tuple[float, float, float] = (0.0, 0.0, -0.1)
 
 
+#: Largest video side in pixels (8K); more exhausts the off-screen buffer and memory.
+MAX_SIZE_PX = 8192
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """'640x480' -> (640, 480), with a clear error otherwise."""
+    shown = repr(text[:40])
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
+        w, h = (int(v) for v in text.lower().split("x")) if len(text) < 40 else (0, 0)
     except ValueError:
-        raise RenderError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
+        raise RenderError(f"size {shown}: expected WIDTHxHEIGHT, e.g. 640x480") from None
     if w < 2 or h < 2:
-        raise RenderError(f"size {text!r}: expected at least 2x2 pixels")
+        raise RenderError(f"size {shown}: expected at least 2x2 pixels, WIDTHxHEIGHT, e.g. 640x480")
+    if w > MAX_SIZE_PX or h > MAX_SIZE_PX:
+        raise RenderError(f"size {shown}: expected at most {MAX_SIZE_PX} pixels a side")
     return w, h
 
 
@@ -203,8 +210,13 @@ def render_video(
     from emosim.progress import progress
     from emosim.render.video import VideoWriter
 
+    qpos_arr = np.asarray(qpos)
+    if not (np.isfinite(fps) and fps > 0):
+        raise RenderError(f"{path}: motion fps {fps!r}; expected a positive frame rate")
+    if qpos_arr.ndim != 2 or qpos_arr.shape[0] < 1 or not np.isfinite(qpos_arr).all():
+        raise RenderError(f"{path}: qpos of shape {qpos_arr.shape} is empty or has NaN/inf values; nothing to render")
     out_fps = float(out_fps or min(fps, 30.0))
-    n = np.asarray(qpos).shape[0]
+    n = qpos_arr.shape[0]
     duration = (n - 1) / fps
     count = int(np.floor(duration * out_fps + 1e-9)) + 1
     indices = np.minimum(np.round(np.arange(count) * fps / out_fps).astype(int), n - 1)
