@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_JOINTS, NUM_JOINTS
-from emosim.errors import DataError
+from emosim.errors import DataError, LimitError
 from emosim.humanoid import fitted_model, fitted_spec
 from emosim.io import atomic_save_npz
 from emosim.limits import check_limit
@@ -151,6 +151,8 @@ class Reference:
         try:
             return cls(fps=float(z["fps"]), view=str(z["view"]), source=str(z["source"]), config=config,
                        **{name: z[name] for name in _ARRAYS})
+        except LimitError as exc:
+            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env) from None
         except DataError as exc:
             raise DataError(f"{path}: {exc}") from None
 

@@ -11,7 +11,7 @@ import numpy as np
 from emosim.constants import (BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, JOINT_NAMES, LABELS, NUM_JOINTS,
                               UPPER_BODY_INDICES, swap_side)
 from emosim.data.skeleton import check_positions, heading_vectors, rotation_z, to_flat, upper_body
-from emosim.errors import DataError
+from emosim.errors import DataError, LimitError
 from emosim.io import atomic_save_npz
 from emosim.limits import check_limit, current_limits
 from emosim.npzfile import read_npz
@@ -226,5 +226,7 @@ class Clip:
                 source=get("source") or str(path),
                 contacts=z.get("contacts"),
             )
+        except LimitError as exc:
+            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env) from None
         except DataError as exc:
             raise DataError(f"{path}: {exc}") from None
