@@ -399,7 +399,7 @@ _NUMBER_OPTIONS = {
     "--seconds": (["generate", "--model", "m.pt", "--out", "o"], ()),
     "--duration": (["data", "synth", "--out", "o"], ()),
     "--takes": (["data", "synth", "--out", "o"], ()),
-    "--epochs": (["train", "--data", "synth", "--behaviour", "walk", "--out", "o.pt"], ()),
+    "--epochs": (["train", "--data", "synth", "--behaviour", "walk", "--out", "o.pt"], ("0",)),
     "--iterations": (["retarget", "c.npz", "--out", "o.npz"], ()),
     "--switch-rate": (["recognize", "--model", "m.pt", "--data", "synth"], ()),
     "--interval-prior": (["train", "--data", "synth", "--behaviour", "walk", "--out", "o.pt"], ("0", "1e9")),
@@ -451,3 +451,16 @@ def test_inspect_json_is_strict(files):
     assert escaped is None and code == 0, err[-500:]
     summary = strict_json(out)
     assert summary and all(not isinstance(v, float) or math.isfinite(v) for v in summary.values())
+
+
+def test_train_zero_epochs_prints_strict_json_with_the_loss_null(tmp_path):
+    """--epochs 0 initialises and saves: no loss to report, so final_loss is null and says why (not NaN)."""
+    data = tmp_path / "clips"
+    for e in ("joy", "sadness"):
+        toy_clip(e, "walk", seconds=0.5, fps=30.0).save(data / f"{e}.npz")
+    code, out, err, escaped = run_cli(["train", "--data", data, "--behaviour", "walk", "--out", tmp_path / "m.pt",
+                                       "--epochs", "0"])
+    assert escaped is None and code == 0, err[-500:]
+    summary = strict_json(out)
+    assert summary["epochs"] == 0 and summary["final_loss"] is None
+    assert summary["non_finite"]["final_loss"] == "nan"

@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fast: documented deviations, seconds; paper: Table 1 verbatim (slow)")
     p.add_argument("--out", required=True, type=Path, help="checkpoint to write (.pt)")
     p.add_argument("--seed", type=seed, default=None, help="weight-init seed (default: the preset's)")
-    p.add_argument("--epochs", type=int_in(1, 10_000_000), default=None, help="epochs (default: the preset's)")
+    p.add_argument("--epochs", type=int_in(0, 10_000_000), default=None,
+                   help="epochs (default: the preset's); 0 initialises and saves without training (final_loss null)")
     p.add_argument("--pb-init", default=None, choices=("circle", "features"),
                    help="initial PB layout: evenly on a circle, or from the data's principal components "
                         "(default: the preset's; see emosim.model.config)")
