@@ -65,7 +65,13 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[TrainedRNNPB, TrainState |
     try:
         d = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt file, not a torch file, pickled objects
-        raise ModelError(f"{path}: cannot read checkpoint ({exc})") from exc
+        text = str(exc)
+        if "Weights only load failed" in text:
+            reason = ("it holds Python objects other than tensors and plain types, which weights_only=True refuses"
+                      if "GLOBAL" in text else "not a torch checkpoint, or a damaged one")
+        else:
+            reason = f"{type(exc).__name__}: {text.strip().splitlines()[0][:160] if text.strip() else 'damaged'}"
+        raise ModelError(f"{path}: cannot read checkpoint ({reason})") from None
     if not isinstance(d, dict) or d.get("format") != "emosim-rnnpb":
         raise ModelError(f"{path}: not an emosim RNNPB checkpoint (expected a file written by 'emosim train')")
     _check_payload(path, d)
