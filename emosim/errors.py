@@ -64,10 +64,10 @@ class ConfigError(EmosimError, ValueError):
 class LimitError(ConfigError):
     """An input larger than a limit of `emosim.limits` (frames, joints, seconds, fps, bytes); says how to raise it."""
 
-    def __init__(self, what: str, value: object, limit: object, env: str):
-        self.what, self.value, self.limit, self.env = what, value, limit, env
-        super().__init__(f"{what}: {value} exceeds the limit of {limit} (raise it with the environment variable "
-                         f"{env}=N)")
+    def __init__(self, what: str, value: object, limit: object, env: str, below: bool = False):
+        self.what, self.value, self.limit, self.env, self.below = what, value, limit, env, below
+        relation, change = ("is below the minimum of", "lower") if below else ("exceeds the limit of", "raise")
+        super().__init__(f"{what}: {value} {relation} {limit} ({change} it with the environment variable {env}=N)")
 
 
 class ModelError(EmosimError):

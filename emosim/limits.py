@@ -22,7 +22,7 @@ import os
 
 from emosim.errors import ConfigError, LimitError
 
-__all__ = ["Limits", "current_limits", "check_limit", "env_name"]
+__all__ = ["Limits", "current_limits", "check_limit", "check_fps", "env_name"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,6 +35,7 @@ class Limits:
             a few hundred).
         max_seconds: length of one synthesised or generated motion, s.
         max_fps: frame rate of any motion or video, frames/s.
+        min_fps: the lowest frame rate (a clip at 1e-300 fps would ask the tracker for 1e300 physics steps).
         max_npz_bytes: total decompressed size of the arrays in one .npz (the zip headers say it before reading).
         max_position_m: largest |coordinate| of a clip's joint positions, m (a lab is metres; 10 km is nonsense).
     """
@@ -43,6 +44,7 @@ class Limits:
     max_joints: int = 1_000
     max_seconds: float = 3_600.0
     max_fps: float = 1_000.0
+    min_fps: float = 1.0
     max_npz_bytes: int = 2 * 1024**3
     max_position_m: float = 10_000.0
 
@@ -83,3 +85,11 @@ def check_limit(field: str, value: float, what: str) -> None:
         shown = f"{value:,}" if isinstance(value, int) else f"{value:.6g}"
         limit_shown = f"{limit:,}" if isinstance(limit, int) else f"{limit:g}"
         raise LimitError(what, shown, limit_shown, env_name(field))
+
+
+def check_fps(fps: float, what: str) -> None:
+    """Raise `LimitError` unless min_fps <= fps <= max_fps (`what` names the input, e.g. "clip walk: fps")."""
+    limits = current_limits()
+    if fps < limits.min_fps:
+        raise LimitError(what, f"{fps:.6g}", f"{limits.min_fps:g}", env_name("min_fps"), below=True)
+    check_limit("max_fps", fps, what)

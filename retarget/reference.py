@@ -15,7 +15,7 @@ from emosim.constants import HUMANOID_JOINTS, NUM_JOINTS
 from emosim.errors import DataError, LimitError
 from emosim.humanoid import fitted_model, fitted_spec
 from emosim.io import atomic_save_npz
-from emosim.limits import check_limit
+from emosim.limits import check_fps, check_limit
 from emosim.npzfile import read_npz
 
 __all__ = ["Reference", "FORMAT_VERSION", "check_reference"]
@@ -152,7 +152,7 @@ class Reference:
             return cls(fps=float(z["fps"]), view=str(z["view"]), source=str(z["source"]), config=config,
                        **{name: z[name] for name in _ARRAYS})
         except LimitError as exc:
-            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env) from None
+            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env, exc.below) from None
         except DataError as exc:
             raise DataError(f"{path}: {exc}") from None
 
@@ -171,7 +171,7 @@ def check_reference(reference) -> None:
         raise DataError(f"reference {name}: fps {getattr(reference, 'fps', None)!r:.40}; expected a number") from None
     if not (np.isfinite(fps) and fps > 0):
         raise DataError(f"reference {name}: fps {fps!r}; expected a positive frame rate")
-    check_limit("max_fps", fps, f"reference {name}: fps")
+    check_fps(fps, f"reference {name}: fps")
     qpos = np.asarray(reference.qpos)
     if qpos.ndim != 2 or qpos.shape[0] < 1 or qpos.dtype.kind not in "iuf":
         raise DataError(f"reference {name}: qpos has shape {qpos.shape} dtype {qpos.dtype}; expected (T, nq) numbers")

@@ -12,7 +12,7 @@ import pytest
 from emosim.cli.argtypes import float_in, int_in, limited_float, seed
 from emosim.errors import ConfigError, DataError, LimitError
 from emosim.jsonout import NON_FINITE_KEY, json_safe, to_json
-from emosim.limits import Limits, check_limit, current_limits, env_name
+from emosim.limits import Limits, check_fps, check_limit, current_limits, env_name
 from emosim.npzfile import read_npz
 
 
@@ -34,6 +34,9 @@ def test_limit_error_names_value_limit_and_variable():
     assert env_name("max_fps") in message
     with pytest.raises(LimitError):
         check_limit("max_seconds", math.nan, "nan seconds")  # NaN is not within any limit
+    with pytest.raises(LimitError, match="clip: fps: 0.001 is below the minimum of 1 .*EMOSIM_MIN_FPS"):
+        check_fps(1e-3, "clip: fps")
+    check_fps(30.0, "clip: fps")
 
 
 def test_json_safe_nulls_non_finite_and_says_why():

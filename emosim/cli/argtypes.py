@@ -14,7 +14,7 @@ from typing import Callable
 
 from emosim.limits import current_limits, env_name
 
-__all__ = ["int_in", "float_in", "positive_float", "seed", "limited_float"]
+__all__ = ["int_in", "float_in", "positive_float", "seed", "limited_float", "fps_arg"]
 
 
 def _show(text: str) -> str:
@@ -70,6 +70,16 @@ def limited_float(field: str) -> Callable[[str], float]:
 
     parse.__name__ = "number"
     return parse
+
+
+def fps_arg(text: str) -> float:
+    """A frame rate in [min_fps, max_fps] of `emosim.limits` (each end moved by its environment variable)."""
+    value = limited_float("max_fps")(text)
+    low = current_limits().min_fps
+    if value < low:
+        raise argparse.ArgumentTypeError(f"{_show(text)} is below the minimum of {low:g} frames/s (lower it with the "
+                                         f"environment variable {env_name('min_fps')}=N)")
+    return value
 
 
 #: A random seed: numpy and torch take 0 .. 2**32 - 1.

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from emosim.cli.argtypes import float_in, int_in, limited_float, seed
+from emosim.cli.argtypes import float_in, fps_arg, int_in, limited_float, seed
 from emosim.jsonout import to_json
 
 __all__ = ["register"]
@@ -89,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "the rest of 1)")
     _add_prior_arguments(p, "the state S from a context (Eq. 2's P(S|E)) instead of --pb", prior=False)
     p.add_argument("--seconds", type=limited_float("max_seconds"), default=5.0, help="clip length (default 5)")
-    p.add_argument("--fps", type=limited_float("max_fps"), default=None,
+    p.add_argument("--fps", type=fps_arg, default=None,
                    help="output rate (default 120 Hz for full view, else the model's)")
     p.add_argument("--out", required=True, type=Path, help="folder for the .npz clips")
     p.set_defaults(func=_generate)

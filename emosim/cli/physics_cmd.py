@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from emosim.cli.argtypes import limited_float
+from emosim.cli.argtypes import fps_arg
 from emosim.jsonout import to_json
 
 __all__ = ["register", "load_reference"]
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=MODES, default="balance",
                    help="balance (physics, default), pd, assist, or kinematic playback of the reference")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480)")
-    p.add_argument("--fps", type=limited_float("max_fps"), default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--fps", type=fps_arg, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--ghost", choices=("beside", "over", "none"), default="beside",
                    help="draw the 26-point skeleton beside or over the humanoid")
     p.add_argument("--caption", default=None, help="caption text (default: emotion, PB and mode)")

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from emosim.errors import DataError, ParseError
-from emosim.limits import check_limit, current_limits
+from emosim.limits import check_fps, check_limit, current_limits
 from emosim.io import atomic_write_text
 
 __all__ = [
@@ -444,9 +444,9 @@ def parse_bvh(text: str, path: str | os.PathLike = "<string>") -> Bvh:
     frame_time, i = _header_value(lines, i, "Frame Time:", path)
     if not _NUM.match(frame_time) or not 0 < float(frame_time) < np.inf:
         raise ParseError(path, i, f"Frame Time: expected a positive number of seconds, got {frame_time[:40]!r}")
-    if float(frame_time) * current_limits().max_fps < 1.0:  # 1 / 4e-324 overflows a float
-        fps_asked = np.float64(1.0) / np.float64(float(frame_time)) if float(frame_time) > 1e-300 else np.inf
-        check_limit("max_fps", float(fps_asked), f"{path}:{i}: Frame Time {frame_time[:40]} s, frames/s")
+    if not 1.0 / current_limits().max_fps <= float(frame_time) <= 1.0 / current_limits().min_fps:
+        fps_asked = 1.0 / float(frame_time) if float(frame_time) > 1e-300 else np.inf  # 1 / 4e-324 overflows
+        check_fps(fps_asked, f"{path}:{i}: Frame Time {frame_time[:40]} s, frames/s")
     check_limit("max_frames", int(n_frames) if len(n_frames) < 19 else 10**18, f"{path}: Frames")
     n_channels = sum(len(j.channels) for j in joints)
     motion = _parse_frames(lines, i, int(n_frames), n_channels, path)

@@ -13,7 +13,7 @@ from emosim.constants import (BEHAVIOURS, FOOT_INDICES, JOINT_INDEX, JOINT_NAMES
 from emosim.data.skeleton import check_positions, heading_vectors, rotation_z, to_flat, upper_body
 from emosim.errors import DataError, LimitError
 from emosim.io import atomic_save_npz
-from emosim.limits import check_limit, current_limits
+from emosim.limits import check_fps, check_limit, current_limits
 from emosim.npzfile import read_npz
 
 __all__ = ["Clip", "check_label"]
@@ -34,7 +34,7 @@ def check_label(value: str | None, valid: tuple[str, ...], what: str) -> str | N
 def _check_size(positions: np.ndarray, fps: float, name: str) -> None:
     """Frames, frame rate and coordinates within `emosim.limits` (a clip 1e306 m away is not motion)."""
     check_limit("max_frames", int(positions.shape[0]), f"clip {name}: frames")
-    check_limit("max_fps", fps, f"clip {name}: fps")
+    check_fps(fps, f"clip {name}: fps")
     limit = current_limits().max_position_m
     if positions.size and np.abs(positions).max() > limit:
         check_limit("max_position_m", float(np.abs(positions).max()), f"clip {name}: largest |coordinate| in m")
@@ -227,6 +227,6 @@ class Clip:
                 contacts=z.get("contacts"),
             )
         except LimitError as exc:
-            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env) from None
+            raise LimitError(f"{path}: {exc.what}", exc.value, exc.limit, exc.env, exc.below) from None
         except DataError as exc:
             raise DataError(f"{path}: {exc}") from None

@@ -18,7 +18,7 @@ from emosim.constants import BONES, NUM_JOINTS, UPPER_BODY_BONES
 from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_lengths
 from emosim.errors import ConfigError, ShapeError
-from emosim.limits import check_limit
+from emosim.limits import check_fps, check_limit
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.trained import TrainedRNNPB
 
@@ -140,7 +140,7 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
         raise ConfigError(f"out_fps={out_fps}: expected a positive frame rate")
     check_limit("max_seconds", float(seconds), "generate: seconds")
     rate = float(out_fps or model.encoder.fps)
-    check_limit("max_fps", rate, "generate: fps")
+    check_fps(rate, "generate: fps")
     check_limit("max_frames", int(seconds * max(rate, model.encoder.fps)) + 1,
                 f"generate: frames ({seconds:g} s at {rate:g} fps)")
     n = int(round(seconds * model.encoder.fps)) + 1

@@ -15,7 +15,7 @@ from emosim.data.synth.feet import GRID_FPS
 from emosim.data.synth.kinematics import build_positions, slice_pose
 from emosim.data.synth.pose import stand_pose, walk_pose
 from emosim.errors import ConfigError, DataError
-from emosim.limits import check_limit
+from emosim.limits import check_fps, check_limit
 
 __all__ = ["SynthConfig", "synth_clip", "synth_blend_clip", "synth_kinect_clip", "synth_dataset"]
 
@@ -68,7 +68,7 @@ def _check_timing(duration_s: float, fps: float) -> None:
     if not (np.isfinite(fps) and fps > 0):
         raise ConfigError(f"fps {fps!r}: expected a positive frame rate")
     check_limit("max_seconds", float(duration_s), "synthetic clip: seconds")
-    check_limit("max_fps", float(fps), "synthetic clip: fps")
+    check_fps(float(fps), "synthetic clip: fps")
     check_limit("max_frames", int(duration_s * fps) + 1, f"synthetic clip: frames ({duration_s:g} s at {fps:g} fps)")
 
 
