@@ -467,3 +467,29 @@ def test_train_zero_epochs_prints_strict_json_with_the_loss_null(tmp_path):
     summary = strict_json(out)
     assert summary["epochs"] == 0 and summary["final_loss"] is None
     assert summary["non_finite"]["final_loss"] == "nan"
+
+
+@pytest.fixture(scope="module")
+def toy_folder(files):
+    folder = files / "toy_clips"
+    for e in ("joy", "sadness"):
+        toy_clip(e, "walk", take=2, seconds=0.5, fps=30.0).save(folder / f"{e}.npz")
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["retarget", "evaluate", "recognize", "calibrate"])
+def test_json_of_the_slower_commands_is_strict(files, reference, toy_folder, tmp_path, command):
+    """Every --json (or JSON-printing) command's output parses with a strict parser."""
+    model = tmp_path / "model.pt"
+    model.write_bytes((files / "model.pt").read_bytes())
+    argv = {
+        "retarget": ["retarget", files / "clip.npz", "--out", tmp_path / "ref.npz", "--fast", "--json"],
+        "evaluate": ["evaluate", reference, "--modes", "pd", "--no-feasibility", "--no-self-collision", "--json"],
+        "recognize": ["recognize", "--model", model, "--data", toy_folder, "--json"],
+        "calibrate": ["calibrate", "--model", model, "--data", toy_folder],
+    }[command]
+    code, out, err, escaped = run_cli(argv)
+    assert escaped is None and code == 0, err[-800:]
+    parsed = strict_json(out)
+    assert parsed, out[:300]
