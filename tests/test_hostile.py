@@ -493,3 +493,10 @@ def test_json_of_the_slower_commands_is_strict(files, reference, toy_folder, tmp
     assert escaped is None and code == 0, err[-800:]
     parsed = strict_json(out)
     assert parsed, out[:300]
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc, where no file can be created")
+def test_unwritable_output_names_the_users_path_not_the_temp_file(files):
+    line = assert_one_line_failure(run_cli(["data", "convert", files / "clip.npz", "--out", "/proc/x.npz"]),
+                                   "/proc/x.npz")
+    assert "/proc/.x.npz." not in line

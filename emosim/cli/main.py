@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pickle
+import re
 import sys
 import zipfile
 
@@ -29,6 +30,16 @@ def one_line(text: object) -> str:
     """`text` on one line (whitespace runs become one space), cut to MAX_ERROR_CHARS."""
     line = " ".join(str(text).split())
     return line if len(line) <= MAX_ERROR_CHARS else line[: MAX_ERROR_CHARS - 3] + "..."
+
+
+#: emosim.io.atomic_path's temporary names: DIR/.NAME.<8 random characters>SUFFIX beside the target DIR/NAME.
+_TEMP_NAME = re.compile(r"^(?P<dir>.*/)?\.(?P<name>[^/]+)\.[a-z0-9_]{8}(\.[^./]+)?$")
+
+
+def user_path(filename: object) -> str:
+    """The path the user gave for one of emosim.io's temporary names (the name itself otherwise)."""
+    match = _TEMP_NAME.match(str(filename))
+    return f"{match['dir'] or ''}{match['name']}" if match else str(filename)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     except EmosimError as exc:
         return _fail(args, exc, 2)
     except OSError as exc:  # unreadable, missing or unwritable path
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        where = f"{user_path(exc.filename)}: " if getattr(exc, "filename", None) else ""
         return _fail(args, f"{where}{exc.strerror or exc}", 2)
     except (zipfile.BadZipFile, pickle.UnpicklingError, UnicodeDecodeError, EOFError, ValueError) as exc:
         # bad input that reached a library below emosim's own checks (numpy, zipfile, pickle)

@@ -81,7 +81,7 @@ class VideoWriter:
         if frame.shape != (h, w, 3):
             raise RenderError(f"{self.path}: frame of shape {frame.shape}; expected ({h}, {w}, 3)")
         if self._error is not None:
-            raise RenderError(f"{self.path}: video encoding failed: {self._error}") from self._error
+            raise RenderError(f"{self.path}: video encoding failed: {str(self._error).replace(str(self._tmp), str(self.path))}") from self._error
         frame = np.ascontiguousarray(frame, dtype=np.uint8)
         if self.format == ".mp4":
             self._queue.put(frame)
@@ -98,7 +98,7 @@ class VideoWriter:
                 self._queue.put(_DONE)
                 self._thread.join()
                 if self._error is not None:
-                    raise RenderError(f"{self.path}: video encoding failed: {self._error}") from self._error
+                    raise RenderError(f"{self.path}: video encoding failed: {str(self._error).replace(str(self._tmp), str(self.path))}") from self._error
             else:
                 import imageio.v3 as iio
 
