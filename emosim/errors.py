@@ -13,6 +13,7 @@ __all__ = [
     "ParseError",
     "RigError",
     "ConfigError",
+    "LimitError",
     "ModelError",
     "RetargetError",
     "SimulationError",
@@ -58,6 +59,15 @@ class RigError(DataError):
 
 class ConfigError(EmosimError, ValueError):
     """An invalid configuration value or preset name."""
+
+
+class LimitError(ConfigError):
+    """An input larger than a limit of `emosim.limits` (frames, joints, seconds, fps, bytes); says how to raise it."""
+
+    def __init__(self, what: str, value: object, limit: object, env: str, below: bool = False):
+        self.what, self.value, self.limit, self.env, self.below = what, value, limit, env, below
+        relation, change = ("is below the minimum of", "lower") if below else ("exceeds the limit of", "raise")
+        super().__init__(f"{what}: {value} {relation} {limit} ({change} it with the environment variable {env}=N)")
 
 
 class ModelError(EmosimError):
