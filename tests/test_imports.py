@@ -26,7 +26,7 @@ FACES: tuple[str, ...] = ("emosim",)
 LAYERS: tuple[tuple[str, ...], ...] = (
     # foundation: errors, names, files, caches, maths; no project imports above it
     ("emosim.errors", "emosim.constants", "emosim.io", "emosim.cache", "emosim.progress", "emosim.geometry",
-     "emosim.config_check", "emosim.gl_default", "emosim.contact"),
+     "emosim.config_check", "emosim.gl_default", "emosim.contact", "emosim.limits", "emosim.npzfile", "emosim.jsonout"),
     # clips in: readers, rigs, synthetic motion, datasets, clip metrics
     ("emosim.data",),
     # the body the motion is put on
