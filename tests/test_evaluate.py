@@ -152,3 +152,25 @@ def test_side_by_side_markdown_and_files(tmp_path, model):
     assert any(line.startswith("| reference.floating_mm_mean |") for line in md.splitlines())
     write_reports(reports, tmp_path / "r.json", tmp_path / "r.md")
     assert json.loads((tmp_path / "r.json").read_text())[1]["name"] == "b"
+
+
+def test_typed_report_round_trips_and_rejects_renamed_figures(model):
+    from emosim.errors import DataError
+    from emosim.evaluate import PlausibilityReport, ReferenceSummary, report_arrays
+
+    cfg = ReportConfig(modes=("pd", "assist"), self_collision=False)
+    report = report_arrays(model, _rocking(model, 60), 120.0, name="rock", config=cfg)
+    as_dict = report.to_dict()
+    # The JSON of the typed report is the report's JSON: the same keys in the same order.
+    assert list(as_dict) == ["name", "frames", "fps", "duration_s", "reference", "pd", "assist"]
+    assert "self_collision_frac" not in as_dict["reference"] and "required_residual_bw_mean" in as_dict["reference"]
+    assert "external_torque_bw_m_mean" in as_dict["assist"] and "external_torque_bw_m_mean" not in as_dict["pd"]
+    assert PlausibilityReport.from_dict(json.loads(json.dumps(as_dict))) == report
+    assert report.pd.mode == "pd" and report.balance is None
+    assert report.assist.external_force_bw_mean == as_dict["assist"]["external_force_bw_mean"]
+    renamed = dict(as_dict["reference"])
+    renamed["foot_skate_mean"] = renamed.pop("foot_skate_cm_s_mean")
+    with pytest.raises(DataError, match="foot_skate_mean"):
+        ReferenceSummary.from_dict(renamed)
+    with pytest.raises(DataError, match="walk"):
+        PlausibilityReport.from_dict({**as_dict, "walk": {}})

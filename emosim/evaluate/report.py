@@ -1,4 +1,4 @@
-"""The physical plausibility report: one dictionary per motion, JSON and markdown out.
+"""The physical plausibility report: one `PlausibilityReport` per motion, JSON and markdown out.
 
 A motion is judged on the same humanoid: played back kinematically (does the reference
 itself skate, penetrate, float, bend joints past their limits, pass limbs through each
@@ -7,6 +7,9 @@ other, and how much outside force does it need: the contact QP with a root slack
 physics: `balance` (can the humanoid do it on its own actuators?), `pd` (do plain servos
 hold it up?) and `assist` (how much help keeps it up?). Every physics section says whether
 the rollout completed, by the one rule of emosim.sim.TrackConfig.
+
+`report_arrays` / `report_reference` return the typed report (emosim.evaluate.plausibility);
+`evaluate_arrays` / `evaluate_reference` its JSON dictionary (`PlausibilityReport.to_dict()`).
 """
 
 from __future__ import annotations
@@ -27,14 +30,15 @@ from emosim.evaluate.metrics import (
     mpjpe_mm,
     normalised_jerk,
 )
+from emosim.evaluate.plausibility import PhysicsSummary, PlausibilityReport, ReferenceSummary
 from emosim.evaluate.self_collision import SelfCollisionProbe
 from emosim.io import atomic_write_json, atomic_write_text
 from emosim.errors import SimulationError
 from emosim.sim import Rollout, TrackConfig, track_arrays
 from emosim.sim.tracker import model_and_spec, same_humanoid
 
-__all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_markdown", "rollout_summary",
-           "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
+__all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_arrays", "report_reference",
+           "report_markdown", "rollout_summary", "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
 
 #: The rows the markdown table puts first: can the humanoid do it, and how much help does it need?
 HEADLINE_KEYS: tuple[str, ...] = (
@@ -123,7 +127,7 @@ def _effort_section(model, roll: Rollout, tol: float) -> dict[str, float]:
     }
 
 
-def evaluate_arrays(
+def report_arrays(
     model,
     qpos_ref: np.ndarray,
     fps: float,
@@ -133,7 +137,7 @@ def evaluate_arrays(
     spec=None,
     contacts: np.ndarray | None = None,
     rollouts: dict[str, Rollout] | None = None,
-) -> dict[str, Any]:
+) -> PlausibilityReport:
     """The plausibility report of a reference (T, nq) at `fps` on `model`.
 
     Args:
@@ -151,13 +155,7 @@ def evaluate_arrays(
     qpos_ref = np.asarray(qpos_ref, dtype=np.float64)
     kin = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, config=TrackConfig(mode="kinematic"))
     qvel_ref = kin.qvel  # the reference velocities (given or differenced once), for every mode below
-    report: dict[str, Any] = {
-        "name": name,
-        "frames": int(qpos_ref.shape[0]),
-        "fps": float(fps),
-        "duration_s": float((qpos_ref.shape[0] - 1) / fps),
-    }
-    reference = {"normalised_jerk": normalised_jerk(kin.keypoints_world_m, fps)}
+    reference: dict[str, Any] = {"normalised_jerk": normalised_jerk(kin.keypoints_world_m, fps)}
     reference.update(corner_contact_metrics(kin.foot_corners_world_m, fps))
     reference["com_over_support_frac"] = com_support_fraction(kin.com_world_m, kin.foot_corners_world_m)
     if config.feasibility:
@@ -170,8 +168,8 @@ def evaluate_arrays(
             raise SimulationError("self-collision probe: the model given is not the one its spec builds: pass "
                                   "the spec the reference was made with (Reference.spec())")
         reference.update(probe.sequence(qpos_ref))
-    report["reference"] = reference
-
+    summary = ReferenceSummary.from_dict(reference)  # a renamed figure fails here, before the physics
+    physics = []
     for mode in config.modes:
         roll = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, spec=spec, contacts=contacts,
                             config=config.track.replace(mode=mode))
@@ -185,14 +183,24 @@ def evaluate_arrays(
             torque = np.linalg.norm(roll.residual_wrench[:, 3:], axis=1) / roll.body_weight_n
             section["external_torque_bw_m_mean"] = float(torque.mean())
             section["external_torque_bw_m_max"] = float(torque.max())
-        report[mode] = section
+        physics.append(PhysicsSummary.from_dict(section))
         if rollouts is not None:
             rollouts[mode] = roll
-    return report
+    return PlausibilityReport(name=name, frames=int(qpos_ref.shape[0]), fps=float(fps),
+                              duration_s=float((qpos_ref.shape[0] - 1) / fps),
+                              reference=summary, physics=tuple(physics))
 
 
-def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: str | None = None,
-                       rollouts: dict[str, Rollout] | None = None) -> dict[str, Any]:
+def evaluate_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray | None = None, name: str = "",
+                    config: ReportConfig = ReportConfig(), spec=None, contacts: np.ndarray | None = None,
+                    rollouts: dict[str, Rollout] | None = None) -> dict[str, Any]:
+    """`report_arrays(...).to_dict()`: the report as its JSON dictionary."""
+    return report_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, name=name, config=config, spec=spec,
+                         contacts=contacts, rollouts=rollouts).to_dict()
+
+
+def report_reference(reference, config: ReportConfig = ReportConfig(), name: str | None = None,
+                     rollouts: dict[str, Rollout] | None = None) -> PlausibilityReport:
     """The report of a retarget.Reference (anything with qpos, fps, optional qvel, contacts and bone_scales).
 
     `rollouts`, if given, is filled with mode -> Rollout.
@@ -200,9 +208,15 @@ def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: s
     model, spec = model_and_spec(reference)
     if name is None:
         name = Path(getattr(reference, "source", "") or "").stem
-    return evaluate_arrays(model, reference.qpos, reference.fps, qvel_ref=getattr(reference, "qvel", None),
+    return report_arrays(model, reference.qpos, reference.fps, qvel_ref=getattr(reference, "qvel", None),
                            name=name, config=config, spec=spec, contacts=getattr(reference, "contacts", None),
-                           rollouts=rollouts)
+                         rollouts=rollouts)
+
+
+def evaluate_reference(reference, config: ReportConfig = ReportConfig(), name: str | None = None,
+                       rollouts: dict[str, Rollout] | None = None) -> dict[str, Any]:
+    """`report_reference(...).to_dict()`: the report of a retarget.Reference as its JSON dictionary."""
+    return report_reference(reference, config, name=name, rollouts=rollouts).to_dict()
 
 
 def reference_feasibility_summary(model, qpos_ref: np.ndarray, fps: float, contacts: np.ndarray | None,
@@ -230,8 +244,13 @@ def _flatten(report: dict[str, Any]) -> dict[str, Any]:
     return flat
 
 
-def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
+def _as_dict(report: PlausibilityReport | dict[str, Any]) -> dict[str, Any]:
+    return report.to_dict() if isinstance(report, PlausibilityReport) else report
+
+
+def report_markdown(reports: Sequence[PlausibilityReport | dict[str, Any]]) -> str:
     """A markdown table: one row per measure, one column per motion (side by side)."""
+    reports = [_as_dict(r) for r in reports]
     flats = [_flatten(r) for r in reports]
     keys: list[str] = [k for k in HEADLINE_KEYS if any(k in f for f in flats)]
     for f in flats:
@@ -249,10 +268,10 @@ def report_markdown(reports: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_reports(reports: Iterable[dict[str, Any]], json_path: str | os.PathLike | None = None,
+def write_reports(reports: Iterable[PlausibilityReport | dict[str, Any]], json_path: str | os.PathLike | None = None,
                   markdown_path: str | os.PathLike | None = None) -> None:
     """Write reports as JSON (a list) and/or a markdown table, atomically."""
-    reports = list(reports)
+    reports = [_as_dict(r) for r in reports]
     if json_path is not None:
         atomic_write_json(json_path, reports)
     if markdown_path is not None:

@@ -17,7 +17,7 @@ from emosim.model.checkpoint import load_checkpoint, save_checkpoint
 from emosim.model.config import ModelConfig, Preset, RecognitionConfig, TrainConfig, fast, get_preset, paper
 from emosim.model.context import ContextTable, as_distribution, default_context_table, load_context_table
 from emosim.model.encoding import Encoder
-from emosim.model.generate import generate, generate_features, pb_targets, start_features
+from emosim.model.generate import PBTarget, generate, generate_features, pb_points, pb_targets, start_features
 from emosim.model.likelihood import LikelihoodModel
 from emosim.model.mixture import combine, mixture_pb, respond
 from emosim.model.posterior import EmotionPosterior, calibrate, emotion_posterior
@@ -34,6 +34,7 @@ __all__ = [
     "FilterConfig",
     "LikelihoodModel",
     "ModelConfig",
+    "PBTarget",
     "Preset",
     "RNNPB",
     "Recognition",
@@ -61,6 +62,7 @@ __all__ = [
     "mixture_pb",
     "paper",
     "pb_from_rho",
+    "pb_points",
     "pb_targets",
     "recognize",
     "respond",

@@ -8,8 +8,9 @@ integrated back to a canonical clip by the encoder.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
-from typing import Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 import torch
@@ -21,7 +22,7 @@ from emosim.errors import ConfigError, ShapeError
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["generate", "generate_features", "pb_targets", "rho_from_pb", "enforce_bone_lengths", "start_features"]
+__all__ = ["PBTarget", "generate", "generate_features", "pb_points", "pb_targets", "rho_from_pb", "enforce_bone_lengths", "start_features"]
 
 
 def enforce_bone_lengths(positions: np.ndarray, lengths_m: np.ndarray) -> np.ndarray:
@@ -161,17 +162,33 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
     return lock_clip(clip, values, lengths, model.encoder.contact_floor_m)
 
 
-def pb_targets(model: TrainedRNNPB, spec: str | Sequence[float]) -> list[tuple[str, np.ndarray]]:
-    """Named PB points: "trained" (one per emotion centroid), "midpoints" (every pair), or "X,Y".
+#: What a PB point is: a trained emotion's centroid, the midpoint of two, or a given mixture.
+PBKind = Literal["trained", "midpoint", "mixture"]
 
-    Returns:
-        [(name, pb (P,)), ...], names like "joy" or "joy+sadness" or "pb_0.30_0.70".
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PBTarget:
+    """A named PB point and what it is.
+
+    Attributes:
+        name: "joy", "joy+sadness" (midpoint) or "pb_0.30_0.70" (mixture).
+        pb: (P,) the point.
+        kind: "trained", "midpoint" or "mixture".
     """
+
+    name: str
+    pb: np.ndarray
+    kind: PBKind
+
+
+def pb_points(model: TrainedRNNPB, spec: str | Sequence[float]) -> list[PBTarget]:
+    """Named PB points with their kind: "trained" (one per emotion centroid), "midpoints" (every pair),
+    or "X,Y" (one mixture)."""
     names, cents = model.centroids()
     if isinstance(spec, str) and spec == "trained":
-        return [(n, c) for n, c in zip(names, cents)]
+        return [PBTarget(n, c, "trained") for n, c in zip(names, cents)]
     if isinstance(spec, str) and spec == "midpoints":
-        return [(f"{names[i]}+{names[j]}", 0.5 * (cents[i] + cents[j]))
+        return [PBTarget(f"{names[i]}+{names[j]}", 0.5 * (cents[i] + cents[j]), "midpoint")
                 for i, j in itertools.combinations(range(len(names)), 2)]
     try:
         vals = [float(v) for v in (spec.split(",") if isinstance(spec, str) else spec)]
@@ -179,4 +196,14 @@ def pb_targets(model: TrainedRNNPB, spec: str | Sequence[float]) -> list[tuple[s
         raise ConfigError(f"unknown PB spec {spec!r}; expected trained, midpoints or comma-separated numbers") from None
     if len(vals) != model.net.pb_size or not all(0.0 < v < 1.0 for v in vals):
         raise ConfigError(f"PB {vals}: expected {model.net.pb_size} values in (0, 1)")
-    return [("pb_" + "_".join(f"{v:.2f}" for v in vals), np.array(vals))]
+    return [PBTarget("pb_" + "_".join(f"{v:.2f}" for v in vals), np.array(vals), "mixture")]
+
+
+def pb_targets(model: TrainedRNNPB, spec: str | Sequence[float]) -> list[tuple[str, np.ndarray]]:
+    """Named PB points: "trained" (one per emotion centroid), "midpoints" (every pair), or "X,Y".
+
+    Returns:
+        [(name, pb (P,)), ...], names like "joy" or "joy+sadness" or "pb_0.30_0.70"
+        (`pb_points` gives them with their kind).
+    """
+    return [(t.name, t.pb) for t in pb_points(model, spec)]
