@@ -5,6 +5,13 @@ hash) -> recognition table (Case 2) -> generate every trained PB and the
 midpoints -> retarget -> track (balance, pd, assist) -> plausibility report ->
 grid videos and single clips of the balance controller's physics -> plots -> one
 static index.html linking everything.
+
+Each stage is a function returning a frozen record (`DataStage`, `TrainedNet`,
+`RecognitionResult`, `GenerationStage`, `PhysicsStage`, `VideoStage`); `build_page`
+only formats those records. The physics of each motion (retarget + report) and
+each video cell run in `DemoConfig.workers` processes; a motion's reference,
+report and balance rollout, and each rendered video, are cached under
+$EMOSIM_CACHE keyed by everything that changes them, so a rerun skips them.
 """
 
 from __future__ import annotations
@@ -12,22 +19,32 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import html
+import os
+import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
 
 import numpy as np
 
 from emosim.constants import EMOTIONS
 from emosim.data.clip import Clip
 from emosim.data.metrics import emotion_features
-from emosim.errors import DataError
+from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json, atomic_write_text
 from emosim.progress import stage
 
-__all__ = ["DemoConfig", "run_demo", "train_cached"]
+__all__ = ["DemoConfig", "DemoResult", "build_page", "run_demo", "train_cached"]
 
 _DEMO_VERSION = 1
+_PHYSICS_CACHE_VERSION = 1  # bump when retargeting, the report or the balance controller change what it holds
+_VIDEO_CACHE_VERSION = 1  # bump when rendering changes
+
+#: The synthetic performer's takes: the networks learn from these; the others are unseen (the test).
+TRAIN_TAKES: tuple[int, ...] = (0, 1)
+#: Behaviours the demo trains a network for, in page order (the grid's columns).
+BEHAVIOURS: tuple[str, ...] = ("stand", "walk")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +57,12 @@ class DemoConfig:
         quick: the ~1-minute version (one subject, short clips, small videos,
             trained PBs only in physics).
         seed: seed of every random step.
-        cache: reuse trained networks from the cache ($EMOSIM_CACHE).
+        cache: reuse trained networks, physics rollouts and videos from the cache ($EMOSIM_CACHE).
+        workers: processes for the physics and the videos (None: the CPUs this process may use, at most 4).
+        clip_seconds: length of synthetic and generated clips (None: 2 s quick, 4 s full).
+        emotions: the emotions of the run (at least two of emosim.constants.EMOTIONS).
+        preset_changes: (setting, value) pairs changed in the fast preset (Preset.with_), e.g.
+            (("epochs", 20), ("max_iterations", 20)) for a smoke run.
     """
 
     out_dir: Path = Path("renders/demo")
@@ -48,10 +70,25 @@ class DemoConfig:
     quick: bool = False
     seed: int = 0
     cache: bool = True
+    workers: int | None = None
+    clip_seconds: float | None = None
+    emotions: tuple[str, ...] = EMOTIONS
+    preset_changes: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        bad = [e for e in self.emotions if e not in EMOTIONS]
+        if bad or len(set(self.emotions)) < 2:
+            raise ConfigError(f"demo emotions {self.emotions}: expected at least two of {', '.join(EMOTIONS)}")
+        if self.workers is not None and self.workers < 1:
+            raise ConfigError(f"demo workers {self.workers}: expected at least 1")
+        if self.clip_seconds is not None and not 0.5 <= self.clip_seconds <= 60.0:
+            raise ConfigError(f"demo clip_seconds {self.clip_seconds}: expected 0.5 to 60")
 
     @property
     def seconds(self) -> float:
         """Length of synthetic and generated clips."""
+        if self.clip_seconds is not None:
+            return float(self.clip_seconds)
         return 2.0 if self.quick else 4.0
 
     @property
@@ -64,6 +101,32 @@ class DemoConfig:
         """Grid video cell size (width, height)."""
         return (128, 96) if self.quick else (240, 180)
 
+    @property
+    def video_size(self) -> tuple[int, int]:
+        """Single-clip video size (width, height)."""
+        return (320, 240) if self.quick else (640, 480)
+
+    @property
+    def shadows(self) -> bool:
+        """Shadows and reflections in the videos (off in the quick run: 3x faster on a software renderer)."""
+        return not self.quick
+
+    @property
+    def test_takes(self) -> tuple[int, ...]:
+        """The synthetic performer's unseen takes."""
+        return (2,) if self.quick else (2, 3)
+
+    @property
+    def n_workers(self) -> int:
+        """Processes for physics and videos."""
+        if self.workers is not None:
+            return self.workers
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except AttributeError:  # not Linux
+            cpus = os.cpu_count() or 1
+        return max(1, min(cpus, 4))
+
 
 # ---------------------------------------------------------------- utilities
 def _digest(clips: list[Clip]) -> str:
@@ -71,6 +134,15 @@ def _digest(clips: list[Clip]) -> str:
     for c in clips:
         h.update(np.ascontiguousarray(c.positions, dtype=np.float64).tobytes())
         h.update(f"{c.fps}|{c.emotion}|{c.behaviour}|{c.subject}|{c.take}".encode())
+    return h.hexdigest()[:16]
+
+
+def _array_digest(*arrays: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
     return h.hexdigest()[:16]
 
 
@@ -99,7 +171,7 @@ def _fmt(v: Any) -> str:
     return html.escape("" if v is None else str(v))
 
 
-def _html_table(rows: list[dict[str, Any]]) -> str:
+def _html_table(rows: Sequence[dict[str, Any]]) -> str:
     if not rows:
         return "<p>(no rows)</p>"
     keys = list(rows[0])
@@ -108,7 +180,7 @@ def _html_table(rows: list[dict[str, Any]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def _md_table(rows: list[dict[str, Any]]) -> str:
+def _md_table(rows: Sequence[dict[str, Any]]) -> str:
     if not rows:
         return ""
     keys = list(rows[0])
@@ -175,6 +247,231 @@ def _figure(src: str, caption: str, video: bool = False) -> str:
     return f"<figure>{media}<figcaption>{html.escape(caption)}</figcaption></figure>"
 
 
+# ------------------------------------------------------- worker processes
+def _timed_call(fn: Callable[[Any], Any], item: Any) -> tuple[Any, float]:
+    start = time.process_time()
+    result = fn(item)
+    return result, time.process_time() - start
+
+
+def _worker_init() -> None:
+    """One thread per worker process: the pool already fills the cores."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+class _Pool:
+    """Runs independent jobs in worker processes (inline with one worker) and sums the workers' CPU seconds.
+
+    `map` has the builtin's signature and keeps the order of its items.
+    """
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.worker_cpu_s = 0.0
+        self._executor: ProcessPoolExecutor | None = None
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        items = list(items)
+        if self.workers <= 1 or len(items) <= 1:
+            return iter([fn(x) for x in items])
+        if self._executor is None:
+            import multiprocessing
+
+            # spawn, not fork: the parent holds torch's thread pool and GL state, which do not survive a fork.
+            self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_worker_init)
+        results = list(self._executor.map(_timed_call, [fn] * len(items), items))
+        self.worker_cpu_s += sum(cpu for _, cpu in results)
+        return iter([r for r, _ in results])
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
+
+
+@dataclasses.dataclass(frozen=True)
+class StageTime:
+    """How long a stage took: wall seconds, this process's CPU seconds and its workers' CPU seconds."""
+
+    stage: str
+    wall_s: float
+    cpu_s: float
+    workers_cpu_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"stage": self.stage, "wall_s": self.wall_s, "cpu_s": self.cpu_s, "workers_cpu_s": self.workers_cpu_s}
+
+
+class _Clock:
+    """Times each stage (wall and CPU, `time.process_time`, plus the pool's workers) and logs it."""
+
+    def __init__(self, pool: _Pool):
+        self.pool = pool
+        self.times: list[StageTime] = []
+
+    def run(self, name: str, fn: Callable[[], Any]) -> Any:
+        wall, cpu, workers = time.perf_counter(), time.process_time(), self.pool.worker_cpu_s
+        result = fn()
+        t = StageTime(name, round(time.perf_counter() - wall, 2), round(time.process_time() - cpu, 2),
+                      round(self.pool.worker_cpu_s - workers, 2))
+        self.times.append(t)
+        stage(f"    {name}: {t.wall_s:.1f} s wall, {t.cpu_s:.1f} s CPU here + {t.workers_cpu_s:.1f} s in workers")
+        return result
+
+
+# ------------------------------------------------------------------ records
+@dataclasses.dataclass(frozen=True, eq=False)
+class DataStage:
+    """The clips the demo runs on.
+
+    Attributes:
+        train, test: full-body clips the networks learn from, and the held-out ones.
+        kinect_train, kinect_test: the upper-body Kinect-like clips (synthetic data only).
+        feature_rows: per-clip features (data_features.md).
+        source_strip: the source-walk strip image, or None if there are no walks.
+    """
+
+    train: tuple[Clip, ...]
+    test: tuple[Clip, ...]
+    kinect_train: tuple[Clip, ...]
+    kinect_test: tuple[Clip, ...]
+    feature_rows: tuple[dict[str, Any], ...]
+    source_strip: str | None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrainedNet:
+    """A network of the demo and how it was obtained (summary.json "training")."""
+
+    name: str
+    net: Any
+    cached: bool
+    checkpoint: str
+    train_seconds: float
+    final_loss: float | None
+    min_pb_distance: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {"cached": self.cached, "checkpoint": self.checkpoint, "train_seconds": self.train_seconds,
+               "final_loss": self.final_loss}
+        if self.min_pb_distance is not None:
+            out["min_pb_distance"] = self.min_pb_distance
+        return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrainingStage:
+    """The behaviour networks (those with at least two emotions) and the upper-body one (synthetic data)."""
+
+    behaviours: dict[str, TrainedNet]
+    upper: TrainedNet | None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {b: t.to_dict() for b, t in self.behaviours.items()}
+        if self.upper is not None:
+            out["upper"] = self.upper.to_dict()
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class RecognitionResult:
+    """Case 2 on one set of unseen clips: Table 2 (files `stem`.csv/.md/.png) and the PB space plot."""
+
+    stem: str
+    title: str
+    accuracy: float
+    iterations_mean: float
+    labels: tuple[str, ...]
+    truth: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"title": self.title, "accuracy": self.accuracy, "iterations_mean": self.iterations_mean,
+                "labels": list(self.labels), "truth": list(self.truth)}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GeneratedMotion:
+    """A clip generated from one PB target of a behaviour's network (saved as generated/<behaviour>_<name>.npz)."""
+
+    behaviour: str
+    target: Any  # emosim.model.PBTarget
+    clip: Clip
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GenerationStage:
+    motions: tuple[GeneratedMotion, ...]
+    feature_rows: tuple[dict[str, Any], ...]
+
+
+Origin = Literal["generated", "source"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MotionPhysics:
+    """One motion in physics: its reference, its plausibility report and the balance controller's rollout.
+
+    Attributes:
+        origin: "generated" (from a PB target) or "source" (a training clip).
+        behaviour: stand or walk.
+        name: the PB target's name (an emotion, "a+b") or the source clip's emotion.
+        kind: the PB target's kind ("trained", "midpoint", "mixture"); None for a source.
+        pb: the PB point (generated) or None.
+    """
+
+    origin: Origin
+    behaviour: str
+    name: str
+    kind: str | None
+    pb: np.ndarray | None
+    reference: Any  # retarget.Reference
+    report: Any  # emosim.evaluate.PlausibilityReport
+    balance: Any  # emosim.sim.Rollout
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PhysicsStage:
+    """Every motion in physics, in report order, the page's table and plot, and the contact-path comparison."""
+
+    motions: tuple[MotionPhysics, ...]
+    key_rows: tuple[dict[str, Any], ...]
+    bars_figure: str | None
+    contact: Any  # emosim.demo_contacts.ContactPath or None (no walk network)
+
+    def find(self, origin: Origin, behaviour: str, name: str) -> MotionPhysics | None:
+        return next((m for m in self.motions if (m.origin, m.behaviour, m.name) == (origin, behaviour, name)), None)
+
+
+@dataclasses.dataclass(frozen=True)
+class Video:
+    file: str
+    caption: str
+
+
+@dataclasses.dataclass(frozen=True)
+class VideoStage:
+    videos: tuple[Video, ...]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DemoResult:
+    """Everything the page shows."""
+
+    config: DemoConfig
+    data: DataStage
+    training: TrainingStage
+    recognition: tuple[RecognitionResult, ...]
+    generation: GenerationStage
+    physics: PhysicsStage
+    videos: VideoStage
+    times: tuple[StageTime, ...]
+
+
 # ------------------------------------------------------------------- stages
 def _load_data(config: DemoConfig) -> tuple[list[Clip], list[Clip], list[Clip]]:
     """(train clips, held-out clips, kinect train+test clips) for the demo."""
@@ -182,19 +479,18 @@ def _load_data(config: DemoConfig) -> tuple[list[Clip], list[Clip], list[Clip]]:
         from emosim.data.synth import synth_clip, synth_kinect_clip
 
         # One performer, as in the paper's personalised setting; unseen takes are the test.
-        train_takes, test_takes = (0, 1), (2,) if config.quick else (2, 3)
         make = lambda takes: [synth_clip(e, b, subject="s2", take=k, seed=config.seed, duration_s=config.seconds)  # noqa: E731
-                              for b in ("walk", "stand") for e in EMOTIONS for k in takes]
-        train, test = make(train_takes), make(test_takes)
+                              for b in ("walk", "stand") for e in config.emotions for k in takes]
+        train, test = make(TRAIN_TAKES), make(config.test_takes)
         kinect = [synth_kinect_clip(e, "stand", subject="s2", take=k, seed=config.seed, duration_s=config.seconds)
-                  for e in EMOTIONS for k in train_takes + test_takes]
+                  for e in config.emotions for k in TRAIN_TAKES + config.test_takes]
         return train, test, kinect
     from emosim.data.dataset import Dataset
 
-    clips = [c for c in Dataset.from_dir(config.data, pattern="**/*") if c.emotion in EMOTIONS and c.behaviour in ("walk", "stand")
-             and c.view == "full"]
+    clips = [c for c in Dataset.from_dir(config.data, pattern="**/*") if c.emotion in config.emotions
+             and c.behaviour in BEHAVIOURS and c.view == "full"]
     if not clips:
-        raise DataError(f"{config.data}: no 26-joint clips labelled with one of {', '.join(EMOTIONS)} and stand/walk")
+        raise DataError(f"{config.data}: no 26-joint clips labelled with one of {', '.join(config.emotions)} and stand/walk")
     train, test = [], []
     for key in sorted({(c.behaviour, c.emotion) for c in clips}):
         group = sorted((c for c in clips if (c.behaviour, c.emotion) == key), key=lambda c: c.take)
@@ -206,230 +502,405 @@ def _load_data(config: DemoConfig) -> tuple[list[Clip], list[Clip], list[Clip]]:
     return train, test, []
 
 
-def run_demo(config: DemoConfig = DemoConfig()) -> Path:
-    """Run every stage; returns the path of index.html."""
-    from retarget import RetargetConfig, retarget
+def data_stage(config: DemoConfig, out: Path) -> DataStage:
+    """Load or synthesise the clips; write data_features.md and the source-walk strip."""
+    from emosim.plots import plot_skeleton_strip
 
-    from emosim.evaluate import ReportConfig, evaluate_reference, report_markdown
-    from emosim.model import generate, get_preset, pb_targets, recognize
+    train, test, kinect = _load_data(config)
+    rows = tuple({"behaviour": c.behaviour, "emotion": c.emotion, "take": c.take, "held_out": held_out,
+                  **{k: round(v, 3) for k, v in emotion_features(c).items()}}
+                 for clips, held_out in ((train, False), (test, True)) for c in clips)
+    atomic_write_text(out / "data_features.md", _md_table(rows))
+    firsts = [next(c for c in train if c.behaviour == "walk" and c.emotion == e) for e in config.emotions
+              if any(c.behaviour == "walk" and c.emotion == e for c in train)]
+    strip = None
+    if firsts:
+        strip = "source_walks.png"
+        plot_skeleton_strip(firsts, out / strip)
+    return DataStage(tuple(train), tuple(test), tuple(c for c in kinect if c.take in TRAIN_TAKES),
+                     tuple(c for c in kinect if c.take not in TRAIN_TAKES), rows, strip)
+
+
+def _preset(config: DemoConfig):
+    from emosim.model import get_preset
+
+    return get_preset("fast").with_(**dict(config.preset_changes))
+
+
+def _trained(name: str, clips: Sequence[Clip], config: DemoConfig, view: str | None = None,
+             pb_distance: bool = True) -> TrainedNet:
+    net, info = train_cached(list(clips), _preset(config), view=view, use_cache=config.cache, name=f"demo_{name}")
+    return TrainedNet(name, net, bool(info["cached"]), str(info["checkpoint"]), float(info["train_seconds"]),
+                      None if info["final_loss"] is None else float(info["final_loss"]),
+                      float(net.min_pb_distance()) if pb_distance else None)
+
+
+def training_stage(config: DemoConfig, data: DataStage) -> TrainingStage:
+    """One RNNPB per behaviour with at least two emotions, and the upper-body one on the Kinect clips (cached)."""
+    nets = {}
+    for behaviour in BEHAVIOURS:
+        clips = [c for c in data.train if c.behaviour == behaviour]
+        if len({c.emotion for c in clips}) >= 2:
+            nets[behaviour] = _trained(behaviour, clips, config)
+    upper = _trained("upper", data.kinect_train, config, view="upper", pb_distance=False) if data.kinect_train else None
+    return TrainingStage(nets, upper)
+
+
+def recognition_stage(out: Path, data: DataStage, training: TrainingStage) -> tuple[RecognitionResult, ...]:
+    """Case 2: recognise the unseen clips; write Table 2 (csv, md, png) and the PB space of each case."""
+    from emosim.model import recognize
     from emosim.model.case_studies import plot_distance_table, plot_pb_space, table_csv, table_markdown
     from emosim.model.recognize import distance_table
-    from emosim.plots import plot_feature_bars, plot_skeleton_strip
-    from emosim.render import GridCell, render_grid, render_video
-    from emosim.sim import TrackConfig, model_and_spec
 
-    start = time.time()
-    out = Path(config.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    timings: dict[str, float] = {}
-    summary: dict[str, Any] = {"quick": config.quick, "seed": config.seed,
-                               "data": str(config.data or "embedded synthetic")}
-    sections: list[str] = []
-
-    def timed(name: str, fn: Callable[[], Any]) -> Any:
-        t0 = time.time()
-        result = fn()
-        timings[name] = round(time.time() - t0, 2)
-        return result
-
-    n_stages = 8
-    stage(f"1/{n_stages} data: " + ("synthesising emotional stand/walk clips" if config.data is None else f"loading {config.data}"))
-    train_clips, test_clips, kinect = timed("data", lambda: _load_data(config))
-    stage(f"    {len(train_clips)} training clips, {len(test_clips)} held-out clips")
-    rows = []
-    for c in train_clips + test_clips:
-        rows.append({"behaviour": c.behaviour, "emotion": c.emotion, "take": c.take, "held_out": c in test_clips,
-                     **{k: round(v, 3) for k, v in emotion_features(c).items()}})
-    atomic_write_text(out / "data_features.md", _md_table(rows))
-    firsts = [next(c for c in train_clips if c.behaviour == "walk" and c.emotion == e) for e in EMOTIONS
-              if any(c.behaviour == "walk" and c.emotion == e for c in train_clips)]
-    if firsts:
-        plot_skeleton_strip(firsts, out / "source_walks.png")
-        sections.append("<h2>1. Source motion</h2>" + _figure("source_walks.png", "Source walks, one row per emotion (the 26-point avatar)")
-                        + "<p>Per-clip features: <a href=\"data_features.md\">data_features.md</a></p>")
-
-    stage(f"2/{n_stages} learning mode: one RNNPB per behaviour (fast preset; cached)")
-    preset = get_preset("fast")
-    nets, train_info = {}, {}
-    for behaviour in ("stand", "walk"):
-        clips = [c for c in train_clips if c.behaviour == behaviour]
-        if len({c.emotion for c in clips}) < 2:
-            continue
-        nets[behaviour], train_info[behaviour] = timed(f"train_{behaviour}", lambda: train_cached(
-            clips, preset, use_cache=config.cache, name=f"demo_{behaviour}"))
-        train_info[behaviour]["min_pb_distance"] = nets[behaviour].min_pb_distance()
-    summary["training"] = train_info
-
-    stage(f"3/{n_stages} recognition mode (Case 2: PB distances between trained and recognised emotions)")
-    recog_sections = []
-    if kinect:
-        k_train = [c for c in kinect if c.take in (0, 1)]
-        k_test = [c for c in kinect if c.take not in (0, 1)]
-        upper, info = timed("train_upper", lambda: train_cached(k_train, preset, view="upper", use_cache=config.cache,
-                                                                 name="demo_upper"))
-        cases = [("upper-body stand (Kinect-like, 30 Hz)", upper, k_test, "table2")]
-        summary["training"]["upper"] = info
+    if training.upper is not None:
+        cases = [("upper-body stand (Kinect-like, 30 Hz)", training.upper.net, data.kinect_test, "table2")]
     else:
-        cases = [(f"{b} (held-out takes)", nets[b], [c for c in test_clips if c.behaviour == b], f"table2_{b}")
-                 for b in nets if any(c.behaviour == b for c in test_clips)]
-    summary["recognition"] = {}
+        cases = [(f"{b} (held-out takes)", t.net, [c for c in data.test if c.behaviour == b], f"table2_{b}")
+                 for b, t in training.behaviours.items() if any(c.behaviour == b for c in data.test)]
+    results = []
     for title, net, clips, stem in cases:
-        rec = timed(f"recognize_{stem}", lambda: recognize(net, clips))
+        rec = recognize(net, clips)
         truth = [c.emotion for c in clips]
         names, table = distance_table(net, rec, truth)
         atomic_write_text(out / f"{stem}.csv", table_csv(names, table))
         atomic_write_text(out / f"{stem}.md", table_markdown(names, table, title))
         plot_distance_table(names, table, out / f"{stem}.png", title)
         plot_pb_space(net, out / f"{stem}_pb_space.png", rec.pb, rec.labels)
-        acc = rec.accuracy(truth)
-        summary["recognition"][stem] = {"title": title, "accuracy": acc, "iterations_mean": float(rec.iterations.mean()),
-                                        "labels": rec.labels, "truth": truth}
-        recog_sections.append(f"<h3>{html.escape(title)}: accuracy {acc:.0%} over {len(clips)} unseen clips, "
-                              f"{rec.iterations.mean():.0f} iterations on average</h3>"
-                              + '<div class="grid">' + _figure(f"{stem}.png", "Table 2: PB distance, rows trained, columns recognised")
-                              + _figure(f"{stem}_pb_space.png", "PB space: o trained, x midpoints, ^ recognised") + "</div>"
-                              + f'<p><a href="{stem}.csv">{stem}.csv</a> · <a href="{stem}.md">{stem}.md</a></p>')
-    sections.append("<h2>2. Recognition (Case 2)</h2>" + "".join(recog_sections))
+        results.append(RecognitionResult(stem, title, rec.accuracy(truth), float(rec.iterations.mean()),
+                                         tuple(rec.labels), tuple(truth)))
+    return tuple(results)
 
-    stage(f"4/{n_stages} generation mode: every trained PB and the midpoints")
-    generated: dict[tuple[str, str], tuple[Clip, np.ndarray]] = {}
-    for behaviour, net in nets.items():
-        targets = pb_targets(net, "trained") + pb_targets(net, "midpoints")
-        for name, pb in targets:
+
+def generation_stage(config: DemoConfig, out: Path, training: TrainingStage) -> GenerationStage:
+    """Generate every trained PB and every midpoint of each behaviour network; save them under generated/."""
+    from emosim.model import generate, pb_points
+
+    motions = []
+    for behaviour, trained in training.behaviours.items():
+        net = trained.net
+        for target in pb_points(net, "trained") + pb_points(net, "midpoints"):
+            pb = target.pb
             clip = generate(net, pb, config.seconds, out_fps=config.sim_fps)
-            clip = clip.replace(source=f"rnnpb {behaviour} {name} pb=({pb[0]:.3f}, {pb[1]:.3f})")
-            clip.save(out / "generated" / f"{behaviour}_{name}.npz")
-            generated[(behaviour, name)] = (clip, pb)
-    gen_rows = []
-    for (behaviour, name), (clip, pb) in generated.items():
-        gen_rows.append({"behaviour": behaviour, "pb_point": name, "pb": f"({pb[0]:.2f}, {pb[1]:.2f})",
-                         **{k: round(v, 3) for k, v in emotion_features(clip).items()}})
-    atomic_write_text(out / "generated_features.md", _md_table(gen_rows))
-    sections.append("<h2>3. Generation</h2><p>Features of every generated clip (trained PBs and midpoints):</p>"
-                    + _html_table(gen_rows))
+            clip = clip.replace(source=f"rnnpb {behaviour} {target.name} pb=({pb[0]:.3f}, {pb[1]:.3f})")
+            clip.save(out / "generated" / f"{behaviour}_{target.name}.npz")
+            motions.append(GeneratedMotion(behaviour, target, clip))
+    rows = tuple({"behaviour": m.behaviour, "pb_point": m.target.name, "pb": f"({m.target.pb[0]:.2f}, {m.target.pb[1]:.2f})",
+                  **{k: round(v, 3) for k, v in emotion_features(m.clip).items()}} for m in motions)
+    atomic_write_text(out / "generated_features.md", _md_table(rows))
+    return GenerationStage(tuple(motions), rows)
 
-    stage(f"5/{n_stages} retarget + track (balance, pd, assist) + plausibility report")
-    in_physics = [(k, v) for k, v in generated.items() if "+" not in k[1] or not config.quick]
-    refs, reports, rollouts = {}, [], {}
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MotionJob:
+    """Retarget one clip and report on it (a worker's job): the result is cached by everything that changes it."""
+
+    name: str
+    clip: Clip
+    retarget: Any  # retarget.RetargetConfig
+    report: Any  # emosim.evaluate.ReportConfig
+    cache: bool = True
+
+    def key(self) -> str:
+        from emosim import __version__
+        from emosim.cache import cache_key
+
+        return cache_key("demo-physics", _PHYSICS_CACHE_VERSION, __version__, _digest([self.clip]), self.clip.source,
+                         self.retarget.to_dict(), repr(self.report), self.name)
+
+
+def run_motion(job: MotionJob):
+    """(reference, PlausibilityReport, balance Rollout or None) of a job, from the cache when it ran before."""
+    from retarget import Reference, retarget
+
+    from emosim.cache import cache_dir
+    from emosim.evaluate import PlausibilityReport, report_reference
+    from emosim.sim import Rollout
+
+    folder = cache_dir("demo-physics") / job.key()
+    done = folder / "report.json"
+    if job.cache and done.is_file():
+        import json
+
+        try:
+            ref = Reference.load(folder / "reference.npz")
+            report = PlausibilityReport.from_dict(json.loads(done.read_text()))
+            roll = Rollout.load(folder / "balance.npz") if (folder / "balance.npz").is_file() else None
+            return ref, report, roll
+        except (DataError, OSError, ValueError, KeyError):
+            pass  # a damaged entry: compute it again
+    ref = retarget(job.clip, config=job.retarget)
+    rollouts: dict[str, Any] = {}
+    report = report_reference(ref, job.report, name=job.name, rollouts=rollouts)
+    roll = rollouts.get("balance")
+    ref.save(folder / "reference.npz")  # written even without `cache`: a later run may read it
+    if roll is not None:
+        roll.save(folder / "balance.npz")
+    atomic_write_json(done, report.to_dict())  # last: marks the entry complete
+    return ref, report, roll
+
+
+def physics_stage(config: DemoConfig, out: Path, data: DataStage, training: TrainingStage,
+                  generation: GenerationStage, pool: _Pool) -> PhysicsStage:
+    """Retarget + track + report every generated motion (midpoints only in the full run) and each source clip;
+    write plausibility.json / .md, the per-emotion walk plot and the contact-path comparison."""
+    from retarget import RetargetConfig
+
+    from emosim.evaluate import ReportConfig, report_markdown
+    from emosim.plots import plot_feature_bars
+    from emosim.sim import TrackConfig
+
     rcfg = RetargetConfig.fast() if config.quick else RetargetConfig()
     # Whole rollouts (not stopped at a fall), so the videos show what happened.
     report_config = ReportConfig(modes=("balance", "pd") if config.quick else ("balance", "pd", "assist"),
                                  self_collision=not config.quick, track=TrackConfig(stop_on_fall=False))
-    t0 = time.time()
-    for (behaviour, name), (clip, pb) in in_physics:
-        ref = retarget(clip, config=rcfg)
-        refs[(behaviour, name)] = ref
-        rollouts[(behaviour, name)] = {}
-        reports.append(evaluate_reference(ref, report_config, name=f"{behaviour} {name}", rollouts=rollouts[(behaviour, name)]))
-    sources = {}
-    for behaviour in ("walk",) if config.quick else tuple(nets):
-        for e in EMOTIONS:
-            src = next((c for c in train_clips if c.behaviour == behaviour and c.emotion == e), None)
+    specs: list[tuple[Origin, str, str, str | None, np.ndarray | None]] = []
+    jobs: list[MotionJob] = []
+    for m in generation.motions:
+        if m.target.kind == "trained" or not config.quick:
+            specs.append(("generated", m.behaviour, m.target.name, m.target.kind, m.target.pb))
+            jobs.append(MotionJob(f"{m.behaviour} {m.target.name}", m.clip, rcfg, report_config, config.cache))
+    for behaviour in ("walk",) if config.quick else tuple(training.behaviours):
+        for e in config.emotions:
+            src = next((c for c in data.train if c.behaviour == behaviour and c.emotion == e), None)
             if src is None:
                 continue
             src = src.resample(config.sim_fps) if src.fps > config.sim_fps else src
-            ref = retarget(src, config=rcfg)
-            sources[(behaviour, e)] = ref
-            rollouts[("source", behaviour, e)] = {}
-            reports.append(evaluate_reference(ref, report_config, name=f"{behaviour} {e} (source)",
-                                              rollouts=rollouts[("source", behaviour, e)]))
-    timings["physics"] = round(time.time() - t0, 2)
-    atomic_write_json(out / "plausibility.json", reports)
+            specs.append(("source", behaviour, e, None, None))
+            jobs.append(MotionJob(f"{behaviour} {e} (source)", src, rcfg, report_config, config.cache))
+    motions = tuple(MotionPhysics(origin, behaviour, name, kind, pb, ref, report, roll)
+                    for (origin, behaviour, name, kind, pb), (ref, report, roll) in zip(specs, pool.map(run_motion, jobs)))
+    reports = [m.report for m in motions]
+    atomic_write_json(out / "plausibility.json", [r.to_dict() for r in reports])
     atomic_write_text(out / "plausibility.md", report_markdown(reports))
+
     bars = {}
-    for r in reports:
-        if r["name"].split(" ", 1)[1] in EMOTIONS and r["name"].startswith("walk"):
-            bars[r["name"].split(" ")[1]] = {
-                "balance root-relative MPJPE (mm)": r["balance"]["mpjpe_root_relative_mm"],
-                "required residual (BW)": r["reference"]["required_residual_bw_mean"],
-                "pd time to fall (s)": r["pd"]["time_to_fall_s"] if r["pd"]["fell"] else r["duration_s"],
-                "foot skate (cm/s)": r["reference"]["foot_skate_cm_s_mean"],
+    for m in motions:
+        if m.origin == "generated" and m.kind == "trained" and m.behaviour == "walk":
+            r = m.report
+            bars[m.name] = {
+                "balance root-relative MPJPE (mm)": r.balance.mpjpe_root_relative_mm,
+                "required residual (BW)": r.reference.required_residual_bw_mean,
+                "pd time to fall (s)": r.pd.time_to_fall_s if r.pd.fell else r.duration_s,
+                "foot skate (cm/s)": r.reference.foot_skate_cm_s_mean,
             }
     if bars:
         plot_feature_bars(bars, out / "plausibility_walk.png", title="generated walks: plausibility per emotion")
-    key_rows = [{"motion": r["name"], "balance": r["balance"]["stop_reason"],
-                 "balance_mpjpe_mm": r["balance"]["mpjpe_mm"],
-                 "balance_root_rel_mm": r["balance"]["mpjpe_root_relative_mm"],
-                 "required_residual_bw": r["reference"]["required_residual_bw_mean"],
-                 "pd": r["pd"]["stop_reason"],
-                 "assist": r["assist"]["stop_reason"] if "assist" in r else None,
-                 "assist_force_bw": r["assist"]["external_force_bw_mean"] if "assist" in r else None,
-                 "ref_root_residual_bw": r["reference"]["root_residual_force_bw_mean"],
-                 "ref_foot_skate_cm_s": r["reference"]["foot_skate_cm_s_mean"],
-                 "ref_penetration_mm_max": r["reference"]["penetration_mm_max"],
-                 "ref_joint_limit_frac": r["reference"]["joint_limit_violation_frac"]} for r in reports]
+    key_rows = tuple({"motion": r.name, "balance": r.balance.stop_reason,
+                      "balance_mpjpe_mm": r.balance.mpjpe_mm,
+                      "balance_root_rel_mm": r.balance.mpjpe_root_relative_mm,
+                      "required_residual_bw": r.reference.required_residual_bw_mean,
+                      "pd": r.pd.stop_reason,
+                      "assist": r.assist.stop_reason if r.assist else None,
+                      "assist_force_bw": r.assist.external_force_bw_mean if r.assist else None,
+                      "ref_root_residual_bw": r.reference.root_residual_force_bw_mean,
+                      "ref_foot_skate_cm_s": r.reference.foot_skate_cm_s_mean,
+                      "ref_penetration_mm_max": r.reference.penetration_mm_max,
+                      "ref_joint_limit_frac": r.reference.joint_limit_violation_frac} for r in reports)
+    contact = None
+    if "walk" in training.behaviours:  # issue 13: the contact path on / off beside each other, and a foot-trace plot
+        from emosim.demo_contacts import contact_path
+
+        walks = {m.name: m for m in motions if m.origin == "generated" and m.behaviour == "walk" and m.kind == "trained"}
+        contact = contact_path(out, training.behaviours["walk"].net, config.seconds, config.sim_fps,
+                               {n: m.report.reference for n, m in walks.items()},
+                               {m.target.name: m.clip for m in generation.motions if m.behaviour == "walk"},
+                               list(data.train), rcfg, pool.map, use_cache=config.cache)
+    return PhysicsStage(motions, key_rows, "plausibility_walk.png" if bars else None, contact)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SingleVideoJob:
+    """Render one motion's balance rollout beside its skeleton ghost to `path` (a worker's job)."""
+
+    path: Path
+    model: Any  # mujoco.MjModel
+    qpos: np.ndarray
+    fps: float
+    size: tuple[int, int]
+    skeleton: np.ndarray
+    caption: str
+    shadows: bool
+
+
+def render_single(job: SingleVideoJob) -> Path:
+    from emosim.render import render_video
+
+    return render_video(job.path, job.model, job.qpos, fps=job.fps, width=job.size[0], height=job.size[1],
+                        skeleton=job.skeleton, ghost_offset_m=(0.0, -0.9, 0.0), captions=job.caption,
+                        shadows=job.shadows, show_progress=False)
+
+
+def _video_cache_path(path: Path, key_items: Sequence[Any]) -> Path:
+    """Where the cache keeps the video `path` made from `key_items` (everything that changes its frames)."""
+    from emosim.cache import cache_dir, cache_key
+
+    return cache_dir("demo-videos") / f"{path.stem}_{cache_key('demo-video', _VIDEO_CACHE_VERSION, *key_items)}{path.suffix}"
+
+
+def _copy_atomic(src: Path, dst: Path) -> None:
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def _motion_digest(m: MotionPhysics) -> str:
+    ref = m.reference
+    return _array_digest(m.balance.qpos, ref.target_positions_m, ref.bone_scales, ref.body_pos_m, ref.site_pos_m)
+
+
+def video_stage(config: DemoConfig, out: Path, physics: PhysicsStage, pool: _Pool) -> VideoStage:
+    """Grid videos (rows emotions, columns stand / walk; the midpoint walks) and single clips of the balance
+    controller's rollouts, with the skeleton ghost beside; each cell and clip rendered in the pool."""
+    from emosim.render import GridCell, render_grid
+
+    videos: list[Video] = []
+
+    def cell(m: MotionPhysics | None) -> GridCell | None:
+        if m is None or m.balance is None:
+            return None
+        ref, roll = m.reference, m.balance
+        return GridCell(ref.model(), roll.qpos, ref.fps, label=f"{m.name} {m.behaviour} | {_outcome(roll)}",
+                        skeleton=ref.target_positions_m[:roll.n_frames])
+
+    def grid(file: str, motions: list[list[MotionPhysics | None]], shadows: bool) -> None:
+        rows = [[cell(m) for m in row] for row in motions]
+        key = [[(_motion_digest(m), c.label, c.fps) if c is not None else None for m, c in zip(mr, cr)]
+               for mr, cr in zip(motions, rows)]
+        cached = _video_cache_path(out / file, [key, config.cell_size, shadows])
+        if config.cache and cached.is_file():
+            _copy_atomic(cached, out / file)
+            return
+        render_grid(out / file, rows, cell_size=config.cell_size, shadows=shadows, map_cells=pool.map, show_progress=False)
+        _copy_atomic(out / file, cached)
+
+    rows_gen = [[physics.find("generated", b, e) for b in BEHAVIOURS] for e in config.emotions]
+    if any(cell(m) for r in rows_gen for m in r):
+        grid("grid_trained.mp4", rows_gen, config.shadows)
+        videos.append(Video("grid_trained.mp4", "Generated from each trained PB, executed in physics by the balance "
+                                                "controller: rows emotions, columns stand / walk (skeleton ghost "
+                                                "beside, outcome in the label)"))
+    if not config.quick:
+        mids = [m for m in physics.motions if m.origin == "generated" and m.kind == "midpoint" and m.behaviour == "walk"]
+        if mids:
+            grid("grid_midpoints_walk.mp4", [[m] for m in mids], True)
+            videos.append(Video("grid_midpoints_walk.mp4",
+                                "Walks generated from the ten PB midpoints ('interval' emotions), in physics"))
+
+    singles: list[tuple[MotionPhysics, str, str, str]] = []  # motion, stem, caption, note
+    for e in config.emotions[:1] if config.quick else config.emotions:
+        m = physics.find("generated", "walk", e)
+        if m is not None and m.balance is not None:
+            singles.append((m, f"walk_{e}_balance", f"{e} walk | PB ({m.pb[0]:.2f}, {m.pb[1]:.2f})",
+                            f"Generated {e} walk"))
+    # The mocap the network learned from, in the same physics: what a physically sound walk looks like.
+    e = config.emotions[0]
+    m = physics.find("source", "walk", e)
+    if m is not None and m.balance is not None:
+        singles.append((m, f"source_walk_{e}_balance", f"{e} walk | source clip", f"Source {e} walk (training clip)"))
+    todo, made = [], []
+    for m, stem, caption, note in singles:
+        roll = m.balance
+        roll.save(out / f"{stem}_rollout.npz")  # what the video shows, frame by frame
+        job = SingleVideoJob(out / f"{stem}.mp4", m.reference.model(), roll.qpos, m.reference.fps, config.video_size,
+                             m.reference.target_positions_m[:roll.n_frames], f"{caption} | balance: {_outcome(roll)}",
+                             config.shadows)
+        cached = _video_cache_path(job.path, [_motion_digest(m), job.caption, job.fps, job.size, job.shadows])
+        if config.cache and cached.is_file():
+            _copy_atomic(cached, job.path)
+        else:
+            todo.append(job)
+            made.append(cached)
+        videos.append(Video(f"{stem}.mp4", f"{note} executed in physics by the balance controller ({_outcome(roll)}), "
+                                           "skeleton ghost beside"))
+    for path, cached in zip(pool.map(render_single, todo), made):
+        _copy_atomic(path, cached)
+    return VideoStage(tuple(videos))
+
+
+# ------------------------------------------------------------------- page
+def build_page(result: DemoResult, seconds: float, when: str) -> str:
+    """The report page (index.html) of a demo run: formats the stage records, computes nothing."""
+    from emosim.demo_contacts import contact_section_html
+
+    config = result.config
+    sections: list[str] = []
+    if result.data.source_strip is not None:
+        sections.append("<h2>1. Source motion</h2>"
+                        + _figure(result.data.source_strip, "Source walks, one row per emotion (the 26-point avatar)")
+                        + "<p>Per-clip features: <a href=\"data_features.md\">data_features.md</a></p>")
+    sections.append("<h2>2. Recognition (Case 2)</h2>" + "".join(
+        f"<h3>{html.escape(r.title)}: accuracy {r.accuracy:.0%} over {len(r.truth)} unseen clips, "
+        f"{r.iterations_mean:.0f} iterations on average</h3>"
+        + '<div class="grid">' + _figure(f"{r.stem}.png", "Table 2: PB distance, rows trained, columns recognised")
+        + _figure(f"{r.stem}_pb_space.png", "PB space: o trained, x midpoints, ^ recognised") + "</div>"
+        + f'<p><a href="{r.stem}.csv">{r.stem}.csv</a> · <a href="{r.stem}.md">{r.stem}.md</a></p>'
+        for r in result.recognition))
+    sections.append("<h2>3. Generation</h2><p>Features of every generated clip (trained PBs and midpoints):</p>"
+                    + _html_table(result.generation.feature_rows))
+    physics = result.physics
     sections.append("<h2>4. Physical plausibility</h2><p>Generated motions (RNNPB) and their source mocap side by side. "
                     "<em>balance</em>: the humanoid executes the motion on its own actuators (inverse-dynamics balance "
                     "controller, no force on the body); <em>completed</em> means it reached the end without falling and "
                     "kept the root-relative error under 100 mm over every second. <em>required residual</em>: the outside "
                     "force the reference itself needs, by the contact QP. Full report: "
                     "<a href=\"plausibility.md\">plausibility.md</a>, <a href=\"plausibility.json\">plausibility.json</a>.</p>"
-                    + (_figure("plausibility_walk.png", "Generated walks, per emotion") if bars else "")
-                    + _html_table(key_rows))
-    if "walk" in nets:  # issue 13: the contact path on / off beside each other, and a foot-trace plot
-        from emosim.demo_contacts import contact_section
+                    + (_figure(physics.bars_figure, "Generated walks, per emotion") if physics.bars_figure else "")
+                    + _html_table(physics.key_rows))
+    if physics.contact is not None:
+        sections.append(contact_section_html(physics.contact, _html_table, _figure))
+    sections.append("<h2>5. Videos</h2>" + "".join(_figure(v.file, v.caption, video=True) for v in result.videos.videos))
+    sections.append("<h2>Timings</h2>" + _html_table([{"stage": t.stage, "seconds": t.wall_s} for t in result.times]))
+    return _PAGE.format(data=html.escape(_data_label(config)), mode="Quick" if config.quick else "Full",
+                        seed=config.seed, when=when, seconds=seconds, sections="\n".join(sections))
 
-        sections.append(timed("contact_path", lambda: contact_section(
-            out, nets["walk"], config.seconds, config.sim_fps, reports,
-            {n: c for (b, n), (c, _) in generated.items() if b == "walk"}, train_clips, rcfg, _html_table, _figure)))
 
-    stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips, in physics")
-    videos = []
+def _data_label(config: DemoConfig) -> str:
+    return str(config.data or "embedded synthetic")
 
-    def cell(key):  # the balance controller's rollout of a reference
-        ref, roll = refs.get(key), rollouts.get(key, {}).get("balance")
-        if ref is None or roll is None:
-            return None
-        return GridCell(ref.model(), roll.qpos, ref.fps, label=f"{key[1]} {key[0]} | {_outcome(roll)}",
-                        skeleton=ref.target_positions_m[:roll.n_frames])
 
-    rows_gen = [[cell((b, e)) for b in ("stand", "walk")] for e in EMOTIONS]
-    if any(c for r in rows_gen for c in r):
-        timed("video_grid", lambda: render_grid(out / "grid_trained.mp4", rows_gen, cell_size=config.cell_size,
-                                                               shadows=not config.quick))
-        videos.append(("grid_trained.mp4", "Generated from each trained PB, executed in physics by the balance controller: "
-                                           "rows emotions, columns stand / walk (skeleton ghost beside, outcome in the label)"))
-    if not config.quick:
-        mids = [k for k in refs if "+" in k[1] and k[0] == "walk"]
-        if mids:
-            rows_mid = [[cell(k)] for k in mids]
-            timed("video_midpoints", lambda: render_grid(out / "grid_midpoints_walk.mp4", rows_mid, cell_size=config.cell_size))
-            videos.append(("grid_midpoints_walk.mp4", "Walks generated from the ten PB midpoints ('interval' emotions), in physics"))
-    size = (320, 240) if config.quick else (640, 480)
+def _summary(result: DemoResult) -> dict[str, Any]:
+    """summary.json: what ran, the training and recognition figures, the stage times and the videos."""
+    config = result.config
+    return {"quick": config.quick, "seed": config.seed, "data": _data_label(config),
+            "training": result.training.to_dict(),
+            "recognition": {r.stem: r.to_dict() for r in result.recognition},
+            "timings_s": {t.stage: t.wall_s for t in result.times},
+            "stage_times": [t.to_dict() for t in result.times],
+            "workers": config.n_workers,
+            "videos": [v.file for v in result.videos.videos]}
 
-    def single(stem: str, ref, roll, caption: str, note: str) -> None:
-        model, _ = model_and_spec(ref)
-        roll.save(out / f"{stem}_rollout.npz")  # what the video shows, frame by frame
-        timed(f"video_{stem}", lambda: render_video(out / f"{stem}.mp4", model, roll.qpos, fps=ref.fps, width=size[0],
-                                                    height=size[1], skeleton=ref.target_positions_m[:roll.n_frames],
-                                                    ghost_offset_m=(0.0, -0.9, 0.0),
-                                                    captions=f"{caption} | balance: {_outcome(roll)}", shadows=not config.quick))
-        videos.append((f"{stem}.mp4", f"{note} executed in physics by the balance controller ({_outcome(roll)}), "
-                                      "skeleton ghost beside"))
 
-    for e in EMOTIONS[:1] if config.quick else EMOTIONS:
-        ref, roll = refs.get(("walk", e)), rollouts.get(("walk", e), {}).get("balance")
-        if ref is not None and roll is not None:
-            clip, pb = generated[("walk", e)]
-            single(f"walk_{e}_balance", ref, roll, f"{e} walk | PB ({pb[0]:.2f}, {pb[1]:.2f})", f"Generated {e} walk")
-    # The mocap the network learned from, in the same physics: what a physically sound walk looks like.
-    e = EMOTIONS[0]
-    ref, roll = sources.get(("walk", e)), rollouts.get(("source", "walk", e), {}).get("balance")
-    if ref is not None and roll is not None:
-        single(f"source_walk_{e}_balance", ref, roll, f"{e} walk | source clip", f"Source {e} walk (training clip)")
-    sections.append("<h2>5. Videos</h2>" + "".join(_figure(src, cap, video=True) for src, cap in videos))
-
+def run_demo(config: DemoConfig = DemoConfig()) -> Path:
+    """Run every stage; returns the path of index.html."""
+    start = time.perf_counter()
+    out = Path(config.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pool = _Pool(config.n_workers)
+    clock = _Clock(pool)
+    n_stages = 8
+    try:
+        stage(f"1/{n_stages} data: " + ("synthesising emotional stand/walk clips" if config.data is None
+                                         else f"loading {config.data}"))
+        data = clock.run("data", lambda: data_stage(config, out))
+        stage(f"    {len(data.train)} training clips, {len(data.test)} held-out clips")
+        stage(f"2/{n_stages} learning mode: one RNNPB per behaviour (fast preset; cached)")
+        training = clock.run("training", lambda: training_stage(config, data))
+        stage(f"3/{n_stages} recognition mode (Case 2: PB distances between trained and recognised emotions)")
+        recognition = clock.run("recognition", lambda: recognition_stage(out, data, training))
+        stage(f"4/{n_stages} generation mode: every trained PB and the midpoints")
+        generation = clock.run("generation", lambda: generation_stage(config, out, training))
+        stage(f"5/{n_stages} retarget + track (balance, pd, assist) + plausibility report ({pool.workers} workers)")
+        physics = clock.run("physics", lambda: physics_stage(config, out, data, training, generation, pool))
+        stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips, in physics")
+        videos = clock.run("videos", lambda: video_stage(config, out, physics, pool))
+    finally:
+        pool.close()
     stage(f"7/{n_stages} summary")
-    summary["timings_s"] = timings
-    summary["videos"] = [v[0] for v in videos]
-    atomic_write_json(out / "summary.json", summary)
+    result = DemoResult(config, data, training, recognition, generation, physics, videos, tuple(clock.times))
+    atomic_write_json(out / "summary.json", _summary(result))
     atomic_write_json(out / "config.json", {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(config).items()})
-    sections.append("<h2>Timings</h2>" + _html_table([{"stage": k, "seconds": v} for k, v in timings.items()]))
-
     stage(f"8/{n_stages} report page")
-    page = _PAGE.format(data=html.escape(summary["data"]), mode="Quick" if config.quick else "Full", seed=config.seed,
-                        when=time.strftime("%Y-%m-%d %H:%M:%S"), seconds=time.time() - start, sections="\n".join(sections))
     index = out / "index.html"
-    atomic_write_text(index, page)
-    stage(f"done in {time.time() - start:.0f} s: {index}")
+    atomic_write_text(index, build_page(result, time.perf_counter() - start, time.strftime("%Y-%m-%d %H:%M:%S")))
+    stage(f"done in {time.perf_counter() - start:.0f} s: {index}")
     return index

@@ -1,4 +1,5 @@
-"""`emosim demo --quick` end to end, and its report page in headless Chromium."""
+"""`emosim demo --quick` end to end (a smoke-sized run: two emotions, 1 s clips, a short training), its cached
+rerun, and its report page in headless Chromium."""
 
 from __future__ import annotations
 
@@ -17,13 +18,18 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
+#: The quick demo at smoke size: every stage and every kind of file, on two emotions.
+SMOKE = dict(quick=True, emotions=("joy", "sadness"), clip_seconds=1.0,
+             preset_changes=(("epochs", 30), ("max_iterations", 20)), workers=2)
+
+
 @pytest.fixture(scope="module")
 def quick_demo(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
     old = os.environ.get("EMOSIM_CACHE")
     os.environ["EMOSIM_CACHE"] = str(root / "cache")
     try:
-        return run_demo(DemoConfig(out_dir=root / "demo", quick=True))
+        return run_demo(DemoConfig(out_dir=root / "demo", **SMOKE))
     finally:
         if old is None:
             os.environ.pop("EMOSIM_CACHE", None)
@@ -40,12 +46,40 @@ def test_quick_demo_writes_every_referenced_file(quick_demo):
         assert (quick_demo.parent / ref).is_file(), ref
     summary = json.loads((quick_demo.parent / "summary.json").read_text())
     rec = summary["recognition"]["table2"]
-    assert 0.0 <= rec["accuracy"] <= 1.0 and len(rec["labels"]) == 5
+    assert rec["truth"] == ["joy", "sadness"] and set(rec["labels"]) <= {"joy", "sadness"}
+    assert f"accuracy {rec['accuracy']:.0%} over 2 unseen clips" in page
+    # Every stage is timed, wall and CPU, and the page's table shows the same stages.
+    stages = [t["stage"] for t in summary["stage_times"]]
+    assert stages == ["data", "training", "recognition", "generation", "physics", "videos"]
+    assert all(t["wall_s"] >= 0 and t["cpu_s"] >= 0 for t in summary["stage_times"])
+    assert all(f"<td>{s}</td>" in page for s in stages)
     for name in summary["videos"]:
         info = video_info(quick_demo.parent / name)
         assert info["frames"] > 10 and info["width"] > 0
     report = json.loads((quick_demo.parent / "plausibility.json").read_text())
+    assert [r["name"] for r in report] == ["stand joy", "stand sadness", "walk joy", "walk sadness",
+                                           "walk joy (source)", "walk sadness (source)"]
     assert {"reference", "balance", "pd"} <= set(report[0])
+    # The page's plausibility table shows the report's numbers.
+    for r in report:
+        assert f"<td>{r['name']}</td><td>{r['balance']['stop_reason']}</td><td>{r['balance']['mpjpe_mm']:.3g}</td>" in page
+    contact = json.loads((quick_demo.parent / "contact_path.json").read_text())
+    assert [row["walk"] for row in contact] == ["joy", "sadness"]
+    assert contact[0]["skate_cm_s (on)"] == pytest.approx(report[2]["reference"]["foot_skate_cm_s_mean"])
+
+
+@pytest.mark.slow
+def test_cached_rerun_reuses_physics_and_videos(quick_demo, tmp_path, monkeypatch):
+    """A second run on the same cache reads the physics and the videos back instead of recomputing them:
+    the report (wall times included, which a new rollout would change) and the video bytes are the same."""
+    monkeypatch.setenv("EMOSIM_CACHE", str(quick_demo.parent.parent / "cache"))  # the fixture's cache
+    again = run_demo(DemoConfig(out_dir=tmp_path / "again", **SMOKE))
+    first, second = quick_demo.parent, again.parent
+    assert (second / "plausibility.json").read_text() == (first / "plausibility.json").read_text()
+    summary = json.loads((first / "summary.json").read_text())
+    for name in summary["videos"]:
+        assert (second / name).read_bytes() == (first / name).read_bytes(), name
+    assert all(t["cached"] for t in json.loads((second / "summary.json").read_text())["training"].values())
 
 
 @pytest.mark.slow
@@ -59,7 +93,7 @@ def test_demo_videos_show_the_balance_rollouts_they_saved(quick_demo):
     from emosim.sim import Rollout
 
     videos = sorted(quick_demo.parent.glob("*_balance.mp4"))
-    assert {v.name for v in videos} >= {"walk_joy_balance.mp4", "source_walk_joy_balance.mp4"}
+    assert {v.name for v in videos} == {"walk_joy_balance.mp4", "source_walk_joy_balance.mp4"}
     for video in videos:
         roll = Rollout.load(video.with_name(video.stem + "_rollout.npz"))
         assert roll.mode == "balance" and roll.n_frames > 10
@@ -91,6 +125,18 @@ def test_report_page_loads_in_headless_chromium(quick_demo, tmp_path):
     assert status.group(1) == "ok", f"not loaded: {status.group(2)} ({status.group(3)})"
 
 
+def test_demo_config_rejects_bad_values(tmp_path):
+    from emosim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="happy"):
+        DemoConfig(emotions=("joy", "happy"))
+    with pytest.raises(ConfigError, match="at least two"):
+        DemoConfig(emotions=("joy",))
+    with pytest.raises(ConfigError, match="workers 0"):
+        DemoConfig(workers=0)
+    assert DemoConfig(quick=True).video_size == (320, 240) and DemoConfig().cell_size == (240, 180)
+
+
 def test_train_cached_reuses_the_checkpoint(tmp_path, monkeypatch):
     from emosim.model import get_preset
     from emosim.data.synth import synth_clip
@@ -102,5 +148,11 @@ def test_train_cached_reuses_the_checkpoint(tmp_path, monkeypatch):
     second, info2 = train_cached(clips, preset, name="t")
     assert not info1["cached"] and info2["cached"] and info1["checkpoint"] == info2["checkpoint"]
     assert (first.pb == second.pb).all()
+    from emosim.model import pb_points
+
+    kinds = [(t.name, t.kind) for t in pb_points(first, "trained") + pb_points(first, "midpoints")
+             + pb_points(first, "0.3,0.6")]
+    assert kinds == [("joy", "trained"), ("sadness", "trained"), ("joy+sadness", "midpoint"),
+                     ("pb_0.30_0.60", "mixture")]
     _, info3 = train_cached(clips[:1] + [synth_clip("fear", "stand", duration_s=0.5, fps=30.0)], preset, name="t")
     assert not info3["cached"], "other data, other cache entry"

@@ -15,7 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("renders/demo"), help="output folder (default renders/demo)")
     p.add_argument("--quick", action="store_true", help="the ~1-minute version")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-cache", action="store_true", help="retrain the networks even if a cached copy exists")
+    p.add_argument("--no-cache", action="store_true",
+                   help="recompute the networks, physics and videos even if a cached copy exists")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes for the physics and the videos (default: the CPUs available, at most 4)")
     p.set_defaults(func=_demo)
 
 
@@ -27,6 +30,6 @@ def _demo(args: argparse.Namespace) -> int:
 
         raise DataError(f"--data {args.data}: not a folder; expected a folder of .bvh/.mvnx/.csv/.npz clips")
     index = run_demo(DemoConfig(out_dir=args.out, data=args.data, quick=args.quick, seed=args.seed,
-                                cache=not args.no_cache))
+                                cache=not args.no_cache, workers=args.workers))
     print(index)
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -34,6 +34,30 @@ class GridCell:
     skeleton: np.ndarray | None = None
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _CellJob:
+    cell: GridCell
+    size: tuple[int, int]
+    count: int
+    out_fps: float
+    camera: CameraConfig
+    ghost_offset_m: tuple[float, ...]
+    shadows: bool
+
+
+def render_cell(job: _CellJob) -> np.ndarray:
+    """(count, h, w, 3) frames of one cell at the grid's frame rate; a shorter cell holds its last frame."""
+    cell, (w, h) = job.cell, job.size
+    n = cell.qpos.shape[0]
+    idx = np.minimum(np.round(np.arange(job.count) * cell.fps / job.out_fps).astype(int), n - 1)
+    unique = sorted(set(idx.tolist()))
+    frames = dict(zip(unique, render_frames(cell.model, cell.qpos, width=w, height=h, camera=job.camera,
+                                            skeleton=cell.skeleton, ghost_offset_m=job.ghost_offset_m,
+                                            captions=cell.label or None, frame_indices=unique,
+                                            shadows=job.shadows)))
+    return np.stack([frames[t] for t in idx])
+
+
 def render_grid(
     path: str | os.PathLike,
     rows: Sequence[Sequence[GridCell | None]],
@@ -44,6 +68,7 @@ def render_grid(
     ghost_offset_m: Sequence[float] = (0.0, -0.9, 0.0),
     show_progress: bool = True,
     shadows: bool = True,
+    map_cells: Callable[[Callable, Iterable], Iterable] = map,
 ) -> Path:
     """Render a grid of motions into one video; empty cells (None) stay black.
 
@@ -54,6 +79,8 @@ def render_grid(
         out_fps: video frame rate.
         seconds: video length (default: the longest cell); shorter cells hold their last frame.
         shadows: draw shadows and reflections (slower on a software renderer).
+        map_cells: how the cells are rendered: the builtin map (one after the other) or, e.g., a
+            process pool's map (`render_cell` on each job, in order).
     """
     from emosim.progress import progress
     from emosim.render.video import VideoWriter
@@ -72,16 +99,12 @@ def render_grid(
     count = int(np.floor(seconds * out_fps + 1e-9)) + 1
     video = np.zeros((count, h * len(rows), w * ncol, 3), dtype=np.uint8)
     flat = [(i, j, c) for i, r in enumerate(rows) for j, c in enumerate(r) if c is not None]
-    for i, j, cell in progress(flat, desc=f"rendering grid {Path(path).name}", unit="cell") if show_progress else flat:
-        n = cell.qpos.shape[0]
-        idx = np.minimum(np.round(np.arange(count) * cell.fps / out_fps).astype(int), n - 1)
-        unique = sorted(set(idx.tolist()))
-        frames = dict(zip(unique, render_frames(cell.model, cell.qpos, width=w, height=h, camera=camera,
-                                                skeleton=cell.skeleton, ghost_offset_m=ghost_offset_m,
-                                                captions=cell.label or None, frame_indices=unique,
-                                                shadows=shadows)))
-        for k, t in enumerate(idx):
-            video[k, i * h:(i + 1) * h, j * w:(j + 1) * w] = frames[t]
+    jobs = [_CellJob(c, (w, h), count, float(out_fps), camera, tuple(ghost_offset_m), shadows) for _, _, c in flat]
+    frames = map_cells(render_cell, jobs)
+    if show_progress:
+        frames = progress(frames, desc=f"rendering grid {Path(path).name}", total=len(jobs), unit="cell")
+    for (i, j, _), cell_frames in zip(flat, frames):
+        video[:, i * h:(i + 1) * h, j * w:(j + 1) * w] = cell_frames
     with VideoWriter(path, out_fps, (w * ncol, h * len(rows))) as writer:
         for frame in video:
             writer.write(frame)
