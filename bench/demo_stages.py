@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# bench/retarget.py would shadow the retarget package: import from the repository root instead.
+sys.path[:] = [str(ROOT)] + [p for p in sys.path if Path(p or ".").resolve() != ROOT / "bench"]
 
 
 def _old_demo(rev: str, folder: Path):
@@ -41,6 +43,7 @@ def _old_demo(rev: str, folder: Path):
     sys.path.insert(0, str(folder))
     spec = importlib.util.spec_from_file_location("old_demo", folder / "old_demo.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules["old_demo"] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
@@ -77,11 +80,16 @@ def main() -> None:
     emotions = tuple(args.emotions.split(","))
     changes = (("epochs", args.epochs), ("max_iterations", args.iterations))
     out = args.out or Path(tempfile.mkdtemp(prefix="demo_stages_"))
+    out.mkdir(parents=True, exist_ok=True)
     old = _old_demo(args.old, out)
     old.EMOTIONS = emotions  # the old demo reads the module constant
     base_preset = model_config.get_preset
-    old_config_cls = dataclasses.make_dataclass("OldConfig", [], bases=(old.DemoConfig,), frozen=True,
-                                                namespace={"seconds": property(lambda self: args.seconds)})
+
+    @dataclasses.dataclass(frozen=True)
+    class OldConfig(old.DemoConfig):
+        @property
+        def seconds(self) -> float:
+            return args.seconds
 
     def run_old():
         model_config.get_preset = lambda name: base_preset(name).with_(**dict(changes))
@@ -89,7 +97,7 @@ def main() -> None:
 
         model_pkg.get_preset = model_config.get_preset
         try:
-            return old.run_demo(old_config_cls(out_dir=out / "old", quick=not args.full))
+            return old.run_demo(OldConfig(out_dir=out / "old", quick=not args.full))
         finally:
             model_config.get_preset = model_pkg.get_preset = base_preset
 

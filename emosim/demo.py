@@ -10,7 +10,7 @@ Each stage is a function returning a frozen record (`DataStage`, `TrainedNet`,
 `RecognitionResult`, `GenerationStage`, `PhysicsStage`, `VideoStage`); `build_page`
 only formats those records. The physics of each motion (retarget + report) and
 each video cell run in `DemoConfig.workers` processes; a motion's reference,
-report and balance rollout, and each rendered video, are cached under
+report and balance rollout, each recognition and each rendered video are cached under
 $EMOSIM_CACHE keyed by everything that changes them, so a rerun skips them.
 """
 
@@ -546,20 +546,44 @@ def training_stage(config: DemoConfig, data: DataStage) -> TrainingStage:
     return TrainingStage(nets, upper)
 
 
-def recognition_stage(out: Path, data: DataStage, training: TrainingStage) -> tuple[RecognitionResult, ...]:
-    """Case 2: recognise the unseen clips; write Table 2 (csv, md, png) and the PB space of each case."""
+def _recognize_cached(trained: TrainedNet, clips: Sequence[Clip], use_cache: bool):
+    """Batch recognition of `clips` by the network, from the cache when this network recognised these clips before."""
+    from emosim.cache import cache_dir, cache_key
+    from emosim.io import atomic_save_npz
     from emosim.model import recognize
+    from emosim.model.recognize import Recognition
+
+    key = cache_key("demo-recognition", _DEMO_VERSION, Path(trained.checkpoint).name, _digest(list(clips)))
+    path = cache_dir("demo-recognition") / f"{trained.name}_{key}.npz"
+    arrays = ("pb", "rho", "distances", "confidence", "iterations", "converged")
+    if use_cache and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return Recognition(labels=[str(v) for v in z["labels"]], emotions=[str(v) for v in z["emotions"]],
+                                   **{name: z[name] for name in arrays})
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged entry: recognise again
+    rec = recognize(trained.net, clips)
+    atomic_save_npz(path, labels=np.array(rec.labels), emotions=np.array(rec.emotions),
+                    **{name: getattr(rec, name) for name in arrays})
+    return rec
+
+
+def recognition_stage(config: DemoConfig, out: Path, data: DataStage,
+                      training: TrainingStage) -> tuple[RecognitionResult, ...]:
+    """Case 2: recognise the unseen clips; write Table 2 (csv, md, png) and the PB space of each case."""
     from emosim.model.case_studies import plot_distance_table, plot_pb_space, table_csv, table_markdown
     from emosim.model.recognize import distance_table
 
     if training.upper is not None:
-        cases = [("upper-body stand (Kinect-like, 30 Hz)", training.upper.net, data.kinect_test, "table2")]
+        cases = [("upper-body stand (Kinect-like, 30 Hz)", training.upper, data.kinect_test, "table2")]
     else:
-        cases = [(f"{b} (held-out takes)", t.net, [c for c in data.test if c.behaviour == b], f"table2_{b}")
+        cases = [(f"{b} (held-out takes)", t, [c for c in data.test if c.behaviour == b], f"table2_{b}")
                  for b, t in training.behaviours.items() if any(c.behaviour == b for c in data.test)]
     results = []
-    for title, net, clips, stem in cases:
-        rec = recognize(net, clips)
+    for title, trained, clips, stem in cases:
+        net = trained.net
+        rec = _recognize_cached(trained, clips, config.cache)
         truth = [c.emotion for c in clips]
         names, table = distance_table(net, rec, truth)
         atomic_write_text(out / f"{stem}.csv", table_csv(names, table))
@@ -886,7 +910,7 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
         stage(f"2/{n_stages} learning mode: one RNNPB per behaviour (fast preset; cached)")
         training = clock.run("training", lambda: training_stage(config, data))
         stage(f"3/{n_stages} recognition mode (Case 2: PB distances between trained and recognised emotions)")
-        recognition = clock.run("recognition", lambda: recognition_stage(out, data, training))
+        recognition = clock.run("recognition", lambda: recognition_stage(config, out, data, training))
         stage(f"4/{n_stages} generation mode: every trained PB and the midpoints")
         generation = clock.run("generation", lambda: generation_stage(config, out, training))
         stage(f"5/{n_stages} retarget + track (balance, pd, assist) + plausibility report ({pool.workers} workers)")
