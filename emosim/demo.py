@@ -652,7 +652,14 @@ def run_motion(job: MotionJob):
             return ref, report, roll
         except (DataError, OSError, ValueError, KeyError):
             pass  # a damaged entry: compute it again
-    ref = retarget(job.clip, config=job.retarget)
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the retargeter's small solves: 5x less CPU on one thread than on two (measured)
+    try:
+        ref = retarget(job.clip, config=job.retarget)
+    finally:
+        torch.set_num_threads(threads)
     rollouts: dict[str, Any] = {}
     report = report_reference(ref, job.report, name=job.name, rollouts=rollouts)
     roll = rollouts.get("balance")
