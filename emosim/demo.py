@@ -58,7 +58,9 @@ class DemoConfig:
             trained PBs only in physics).
         seed: seed of every random step.
         cache: reuse trained networks, physics rollouts and videos from the cache ($EMOSIM_CACHE).
-        workers: processes for the physics and the videos (None: the CPUs this process may use, at most 4).
+        workers: processes for the physics and the videos (None: the CPUs this process may use, at most 4);
+            they are spawned, so a script calling run_demo with more than one needs the
+            `if __name__ == "__main__":` guard.
         clip_seconds: length of synthetic and generated clips (None: 2 s quick, 4 s full).
         emotions: the emotions of the run (at least two of emosim.constants.EMOTIONS).
         preset_changes: (setting, value) pairs changed in the fast preset (Preset.with_), e.g.
@@ -902,7 +904,12 @@ def _summary(result: DemoResult) -> dict[str, Any]:
 
 
 def run_demo(config: DemoConfig = DemoConfig()) -> Path:
-    """Run every stage; returns the path of index.html."""
+    """Run every stage; returns the path of index.html.
+
+    The cache entries are keyed by the inputs and settings of each step and by emosim's version and
+    the cache versions above (bump them when retargeting, the report, the controller or rendering
+    change what an entry holds); `DemoConfig(cache=False)` (`--no-cache`) recomputes everything.
+    """
     start = time.perf_counter()
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
