@@ -20,7 +20,7 @@ from emosim.errors import (  # noqa: E402
     SimulationError,
 )
 
-__version__ = "0.1.0"
+from emosim._version import __version__
 
 __all__ = [
     "Clip",

@@ -32,13 +32,13 @@ from emosim.data.clip import Clip
 from emosim.data.metrics import emotion_features
 from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json, atomic_write_text
+from emosim.demo_motion import MotionJob, run_motion
 from emosim.model.cached import clips_digest, train_cached
 from emosim.progress import stage
 
 __all__ = ["DemoConfig", "DemoResult", "build_page", "run_demo", "train_cached"]
 
 _DEMO_VERSION = 1
-_PHYSICS_CACHE_VERSION = 1  # bump when retargeting, the report or the balance controller change what it holds
 _VIDEO_CACHE_VERSION = 1  # bump when rendering changes
 
 #: The synthetic performer's takes: the networks learn from these; the others are unseen (the test).
@@ -588,62 +588,6 @@ def generation_stage(config: DemoConfig, out: Path, training: TrainingStage) -> 
                   **{k: round(v, 3) for k, v in emotion_features(m.clip).items()}} for m in motions)
     atomic_write_text(out / "generated_features.md", _md_table(rows))
     return GenerationStage(tuple(motions), rows)
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class MotionJob:
-    """Retarget one clip and report on it (a worker's job): the result is cached by everything that changes it."""
-
-    name: str
-    clip: Clip
-    retarget: Any  # retarget.RetargetConfig
-    report: Any  # emosim.evaluate.ReportConfig
-    cache: bool = True
-
-    def key(self) -> str:
-        from emosim import __version__
-        from emosim.cache import cache_key
-
-        return cache_key("demo-physics", _PHYSICS_CACHE_VERSION, __version__, clips_digest([self.clip]), self.clip.source,
-                         self.retarget.to_dict(), repr(self.report), self.name)
-
-
-def run_motion(job: MotionJob):
-    """(reference, PlausibilityReport, balance Rollout or None) of a job, from the cache when it ran before."""
-    from retarget import Reference, retarget
-
-    from emosim.cache import cache_dir
-    from emosim.evaluate import PlausibilityReport, report_reference
-    from emosim.sim import Rollout
-
-    folder = cache_dir("demo-physics") / job.key()
-    done = folder / "report.json"
-    if job.cache and done.is_file():
-        import json
-
-        try:
-            ref = Reference.load(folder / "reference.npz")
-            report = PlausibilityReport.from_dict(json.loads(done.read_text()))
-            roll = Rollout.load(folder / "balance.npz") if (folder / "balance.npz").is_file() else None
-            return ref, report, roll
-        except (DataError, OSError, ValueError, KeyError):
-            pass  # a damaged entry: compute it again
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # the retargeter's small solves: 5x less CPU on one thread than on two (measured)
-    try:
-        ref = retarget(job.clip, config=job.retarget)
-    finally:
-        torch.set_num_threads(threads)
-    rollouts: dict[str, Any] = {}
-    report = report_reference(ref, job.report, name=job.name, rollouts=rollouts)
-    roll = rollouts.get("balance")
-    ref.save(folder / "reference.npz")  # written even without `cache`: a later run may read it
-    if roll is not None:
-        roll.save(folder / "balance.npz")
-    atomic_write_json(done, report.to_dict())  # last: marks the entry complete
-    return ref, report, roll
 
 
 def physics_stage(config: DemoConfig, out: Path, data: DataStage, training: TrainingStage,

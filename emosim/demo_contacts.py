@@ -38,7 +38,7 @@ def contact_rows(net, pbs: dict[str, Any], seconds: float, fps: float, on_report
     """One row per PB name: each CONTACT_KEYS figure with the contact path on (`on_reports`: the ReferenceSummary
     of the demo's report of that walk) and off (generated again without it, retargeted with `rcfg`; the
     retarget + report jobs run through `map_jobs`)."""
-    from emosim.demo import MotionJob, run_motion
+    from emosim.demo_motion import MotionJob, run_motion
     from emosim.evaluate import ReportConfig
     from emosim.model import generate
 

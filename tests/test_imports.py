@@ -26,7 +26,8 @@ FACES: tuple[str, ...] = ("emosim",)
 LAYERS: tuple[tuple[str, ...], ...] = (
     # foundation: errors, names, files, caches, maths; no project imports above it
     ("emosim.errors", "emosim.constants", "emosim.io", "emosim.cache", "emosim.progress", "emosim.geometry",
-     "emosim.config_check", "emosim.gl_default", "emosim.contact", "emosim.limits", "emosim.npzfile", "emosim.jsonout"),
+     "emosim.config_check", "emosim.gl_default", "emosim.contact", "emosim.limits", "emosim.npzfile", "emosim.jsonout",
+     "emosim._version"),
     # clips in: readers, rigs, synthetic motion, datasets, clip metrics
     ("emosim.data",),
     # the body the motion is put on
@@ -40,7 +41,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     # products built on them
     ("emosim.envs", "emosim.mirror", "emosim.plots"),
     # experiment drivers, batches of them and the demo: they run the whole pipeline
-    ("emosim.demo", "emosim.demo_contacts", "emosim.model.case_studies", "emosim.model.bayes_studies",
+    ("emosim.demo", "emosim.demo_contacts", "emosim.demo_motion", "emosim.model.case_studies", "emosim.model.bayes_studies",
      "emosim.model.contact_study", "emosim.batch"),
     # the command line and the package's public face
     ("emosim.cli", "emosim.__main__", "emosim"),
