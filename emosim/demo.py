@@ -17,6 +17,7 @@ $EMOSIM_CACHE keyed by everything that changes them, so a rerun skips them.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import html
 import os
 import shutil

@@ -7,7 +7,6 @@ import pytest
 import torch
 
 from emosim.constants import EMOTIONS
-from emosim.data.metrics import mean_speed_mps
 from emosim.errors import ConfigError, ShapeError
 from emosim.model.config import fast
 from emosim.model.generate import generate, generate_features, pb_targets

@@ -225,7 +225,7 @@ class _Physics:
         n_steps = int(round((T - 1) / fps / dt))
         record_at = np.round(np.arange(1, T) / fps / dt).astype(int)
         cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
-        m, d = self.model, self.data
+        d = self.data
         record(d, self.wrench())
         fell, time_to_fall, reason = False, None, "completed"
         k, steps, push = 1, 0, np.zeros(3)
