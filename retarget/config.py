@@ -51,6 +51,14 @@ class RetargetConfig:
             below it, the floor rows hold that). The contact rows hold only the heel edge and
             the toe, which leaves the foot free to pitch between them; a pitched foot rocks
             flat in physics and tips the body.
+        w_swing_clearance: weight of swing-foot sole corners below their clearance (per 1 cm,
+            one-sided): while neither the heel nor the toe of a foot is in stance, the eight
+            bottom corners of its foot and toe boxes stay above a height that rises at
+            `swing_lift_mps` from the nearest stance frame up to `swing_clearance_m`. Without
+            it a retargeted toe box can brush the floor at toe-off and landing while moving
+            at walking speed (the report counts a corner within 5 mm of the floor as touching).
+        swing_clearance_m: the swing-foot clearance held away from stance (m).
+        swing_lift_mps: how fast that clearance rises from the nearest stance frame (m/s).
         fit_offsets: also solve for the performer's bone offset vectors (one set for the
             whole clip, left/right mirrored), on top of the bone-length scaling; the
             Reference records them and its model() carries them.
@@ -76,6 +84,9 @@ class RetargetConfig:
     w_floor: float = 10.0
     w_foot_level: float = 1.0
     w_sole_flat: float = 1.0
+    w_swing_clearance: float = 10.0
+    swing_clearance_m: float = 0.01
+    swing_lift_mps: float = 0.4
     fit_offsets: bool = True
     w_offset: float = 0.1
     contact_height_m: float = 0.03
@@ -90,6 +101,7 @@ class RetargetConfig:
             if int(getattr(self, name)) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("w_keypoint", "w_smooth", "w_posture", "w_contact", "w_slide", "w_floor", "w_offset", "w_foot_level", "w_sole_flat",
+                     "w_swing_clearance", "swing_clearance_m", "swing_lift_mps",
                      "contact_height_m", "contact_speed_mps", "warm_fps", "repair_threshold_m"):
             value = float(getattr(self, name))
             if not value >= 0:

@@ -11,6 +11,7 @@ RetargetConfig), weighted by sqrt(weight):
     contact     stance points: height; motion between frames      per 1 cm; per 2 cm/s
     sole flat   sole corners of flat stance feet: height above floor per 1 cm
     floor       sole corners below z = 0                          per 1 cm
+    clearance   sole corners of a foot in swing below its clearance per 1 cm
     smoothness  joint, root and root-rotation accelerations       per 100 rad/s^2, 10 m/s^2
     offsets     calibration offsets                               per 2 cm
 
@@ -175,6 +176,32 @@ def offset_parameterisation(model: mujoco.MjModel, point_sites: list[int]
     return body_src, body_sign, point_src, point_sign, len(keys)
 
 
+def swing_clearance(flags: np.ndarray, fps: float, clearance_m: float, lift_mps: float) -> np.ndarray:
+    """(T, 16) height each sole corner (sole_points order) keeps above the floor while its foot swings.
+
+    A foot swings where neither its heel nor its toe channel is in stance while the other
+    foot is; there its eight corners keep min(clearance_m, lift_mps * seconds to the nearest
+    stance frame of that foot). 0 in stance, where neither foot is in stance (a gap in the
+    labels of a walk, not a flight to lift both feet into), and everywhere for a foot that
+    is never in stance in the clip.
+    """
+    flags = np.asarray(flags, dtype=bool)
+    T = flags.shape[0]
+    out = np.zeros((T, 16))
+    frames = np.arange(T)
+    feet = np.stack([flags[:, 0] | flags[:, 1], flags[:, 2] | flags[:, 3]], axis=1)
+    for side, (heel, toe) in enumerate(((0, 1), (2, 3))):
+        stance = feet[:, side]
+        down = np.flatnonzero(stance)
+        if down.size == 0 or down.size == T:
+            continue
+        k = np.clip(np.searchsorted(down, frames), 1, down.size - 1) if down.size > 1 else np.zeros(T, dtype=int)
+        gap = np.abs(frames - down[k]) if down.size == 1 else np.minimum(np.abs(frames - down[k - 1]), np.abs(frames - down[k]))
+        height = np.minimum(clearance_m, lift_mps * gap / float(fps)) * feet[:, 1 - side]
+        out[:, 8 * side: 8 * side + 8] = height[:, None]
+    return out
+
+
 def _skew(v: torch.Tensor) -> torch.Tensor:
     x, y, z = v.unbind(-1)
     o = torch.zeros_like(x)
@@ -252,6 +279,7 @@ class _Problem:
         for side, (heel, toe) in enumerate(((0, 1), (2, 3))):
             flat[:, 8 * side: 8 * side + 8] = (self.flags[:, heel] & self.flags[:, toe])[:, None]
         self.flat_on = t(flat.astype(np.float64))
+        self.clearance_m = t(swing_clearance(self.flags, self.fps, config.swing_clearance_m, config.swing_lift_mps))
         held = set(held_joints)
         self.free = np.array([i for i, n in enumerate(HUMANOID_JOINTS) if n not in held], dtype=np.int64)
         self.F = len(self.free)
@@ -359,6 +387,18 @@ class _Problem:
             rows.append(z * on)
             if J is not None:
                 jrows.append(J[:, self.n_kp:, 2] * on[..., None])
+        if cfg.w_swing_clearance > 0 and ground:
+            # One-sided: a swing foot's corner under its clearance is pushed up, none pulled down.
+            sw = cfg.w_swing_clearance**0.5 / _KP_UNIT_M
+            z = p[:, self.n_kp:, 2] - self.clearance_m
+            on = ((z < 0) & (self.clearance_m > 0)).to(self.dtype) * sw
+            rows.append(z * on)
+            if J is not None:
+                # The swing leg lifts its foot: the rows move its hinges, not the root (lifting the
+                # whole body by a few mm at every landing jerked the centre of mass).
+                jr = J[:, self.n_kp:, 2] * on[..., None]
+                jr[..., :6] = 0.0
+                jrows.append(jr)
         if cfg.w_floor > 0 and ground:
             sf = cfg.w_floor**0.5 / _KP_UNIT_M
             # Aim a little above the floor: the one-sided penalty then ends with the soles on or

@@ -362,3 +362,43 @@ def test_fitted_toes_stay_in_the_sole_plane():
             sole_z.append(data.geom_xpos[g, 2] - fitted.geom_size[g, 2])
         sole_z.append(data.site_xpos[fitted.site(f"kp_{side}_toe").id, 2])
     np.testing.assert_allclose(sole_z, sole_z[0], atol=1e-6)
+
+
+def test_swing_clearance_ramps_from_stance():
+    from retarget.solve import swing_clearance
+
+    flags = np.zeros((10, 4), dtype=bool)
+    flags[:3, 0] = True  # right heel down for frames 0-2
+    flags[7:, 1] = True  # right toe down from frame 7
+    flags[:, 2] = True  # left heel down throughout
+    flags[5, 2] = False  # ... but for one frame: no foot in stance there, no clearance asked
+    h = swing_clearance(flags, fps=10.0, clearance_m=0.012, lift_mps=0.04)
+    np.testing.assert_allclose(h[:, 0], [0, 0, 0, 0.004, 0.008, 0, 0.004, 0, 0, 0])
+    assert (h[:, :8] == h[:, :1]).all()  # all eight corners of the right foot and toe boxes
+    assert not h[:, 8:].any()  # the left foot is in stance wherever the right one is
+
+
+def test_swing_feet_clear_the_floor():
+    # A walk whose toe targets are dragged down to the floor while the foot swings: without the
+    # clearance rows the fitted toe boxes brush the floor (a corner within 5 mm, which the report
+    # counts as touching) while moving; with them every corner of a swinging foot stays up.
+    from emosim.constants import JOINT_INDEX
+    from emosim.contact import CONTACT_TOL_M
+    from retarget.solve import swing_clearance
+
+    clip = synth_clip("sadness", "walk", duration_s=2.0, fps=30.0)
+    flags = retarget.detect_stance(clip)
+    pos = np.array(clip.positions)
+    floor = np.percentile(pos[:, [JOINT_INDEX["RightToe"], JOINT_INDEX["LeftToe"]], 2], 2.0)
+    for side, col in (("Right", 1), ("Left", 3)):
+        swing = ~flags[:, col - 1] & ~flags[:, col]
+        j = JOINT_INDEX[f"{side}Toe"]
+        pos[swing, j, 2] = floor
+    low = clip.replace(positions=pos, contacts=flags)
+    cfg = RetargetConfig.fast()
+    far = swing_clearance(flags, clip.fps, cfg.swing_clearance_m, cfg.swing_lift_mps) >= cfg.swing_clearance_m
+    assert far.any()
+    with_rows = _sole_corner_heights(retarget.retarget(low, config=cfg))
+    without = _sole_corner_heights(retarget.retarget(low, config=cfg.replace(w_swing_clearance=0.0)))
+    assert without[far].min() < CONTACT_TOL_M  # the dragged toes brush the floor
+    assert with_rows[far].min() > CONTACT_TOL_M
