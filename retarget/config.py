@@ -84,7 +84,7 @@ class RetargetConfig:
     w_floor: float = 10.0
     w_foot_level: float = 1.0
     w_sole_flat: float = 1.0
-    w_swing_clearance: float = 10.0
+    w_swing_clearance: float = 3.0
     swing_clearance_m: float = 0.01
     swing_lift_mps: float = 0.4
     fit_offsets: bool = True
