@@ -84,3 +84,10 @@ def fps_arg(text: str) -> float:
 
 #: A random seed: numpy and torch take 0 .. 2**32 - 1.
 seed = int_in(0, 2**32 - 1)
+
+
+def preset_from_args(name: str, **options):
+    """The named preset with every option the user gave (not None) set on it: --seed, --pb-init, ..."""
+    from emosim.model.config import get_preset
+
+    return get_preset(name).with_(**{key: value for key, value in options.items() if value is not None})

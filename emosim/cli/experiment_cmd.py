@@ -57,16 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _preset(args):
-    from emosim.model.config import get_preset
+    from emosim.cli.argtypes import preset_from_args
 
-    preset = get_preset(args.preset)
-    if args.contacts is not None:
-        preset = preset.with_(contacts=args.contacts)
-    if args.pb_init is not None:
-        preset = preset.with_(pb_init=args.pb_init)
-    if args.seed is not None:
-        preset = preset.with_(seed=args.seed)
-    return preset
+    return preset_from_args(args.preset, contacts=args.contacts, pb_init=args.pb_init, seed=args.seed)
 
 
 def _round_trip_summary(r: dict) -> dict:

@@ -176,16 +176,10 @@ def _train(args: argparse.Namespace) -> int:
 
     from emosim.model.checkpoint import load_checkpoint, save_checkpoint
     from emosim.model.bayes_filter import calibrate_stream
-    from emosim.model.config import get_preset
+    from emosim.cli.argtypes import preset_from_args
     from emosim.model.posterior import calibrate
     from emosim.model.train import StopOnSignals, train
-    preset = get_preset(args.preset)
-    if args.seed is not None:
-        preset = preset.with_(seed=args.seed)
-    if args.pb_init is not None:
-        preset = preset.with_(pb_init=args.pb_init)
-    if args.interval_prior is not None:
-        preset = preset.with_(interval_prior=args.interval_prior)
+    preset = preset_from_args(args.preset, seed=args.seed, pb_init=args.pb_init, interval_prior=args.interval_prior)
     clips = _load_clips(args.data, args.behaviour, args.view, args.subject, args.takes)
     if args.mirror:  # a sad walk mirrored is a sad walk (Clip.mirrored); the Bandai study's --mirror
         clips = clips + [c.mirrored() for c in clips]
