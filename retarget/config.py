@@ -13,6 +13,7 @@ __all__ = ["RetargetConfig", "CALIBRATION_MODES", "CalibrationMode"]
 #: "model": scale the humanoid's bones to the performer's (emosim.humanoid.scaled_model);
 #: "none": keep the stock 1.75 m humanoid.
 CalibrationMode = Literal["model", "none"]
+SwingClearance = Literal["auto", "on", "off"]
 CALIBRATION_MODES: tuple[str, ...] = typing.get_args(CalibrationMode)
 
 
@@ -59,6 +60,11 @@ class RetargetConfig:
             `swing_lift_mps` from the nearest stance frame up to `swing_clearance_m`. Without
             it a retargeted toe box can brush the floor at toe-off and landing while moving
             at walking speed (the report counts a corner within 5 mm of the floor as touching).
+        swing_clearance: when the clearance rows are on: "auto" (default) where the clip brings its
+            own stance labels (a generated clip's, which its feet were locked to), not where the
+            retargeter detects stance itself (raw mocap: the rows lower its foot skate, but on the
+            Bandai walks they moved which walks the balance controller completes: 15/28 against 17);
+            "on" or "off" everywhere.
         swing_clearance_m: the swing-foot clearance held away from stance (m).
         swing_lift_mps: how fast that clearance rises from the nearest stance frame (m/s).
         fit_offsets: also solve for the performer's bone offset vectors (one set for the
@@ -87,6 +93,7 @@ class RetargetConfig:
     w_foot_level: float = 1.0
     w_sole_flat: float = 1.0
     w_swing_clearance: float = 3.0
+    swing_clearance: SwingClearance = "auto"
     swing_clearance_m: float = 0.01
     swing_lift_mps: float = 0.4
     fit_offsets: bool = True
@@ -97,7 +104,7 @@ class RetargetConfig:
     ground_percentile: float = 2.0
 
     def __post_init__(self) -> None:
-        check_choices(self, {"calibrate": "calibration mode"})
+        check_choices(self, {"calibrate": "calibration mode", "swing_clearance": "swing_clearance"})
         for name in ("iterations", "warm_iterations", "offset_rounds", "min_stance_frames"):
             check_range(name, getattr(self, name), ge=0, integer=True)
         for name in ("w_keypoint", "w_smooth", "w_posture", "w_contact", "w_slide", "w_floor", "w_offset", "w_foot_level",

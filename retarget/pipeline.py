@@ -61,12 +61,15 @@ def retarget(clip: Clip, model: mujoco.MjModel | None = None, config: RetargetCo
     targets = np.array(clip.positions)
     targets[:, :, 2] -= calib.ground_z_m
     grounded = clip.replace(positions=targets)
-    if clip.view == "full" and clip.contacts is not None:  # labels the clip carries (a generated clip's locked feet)
+    own_labels = clip.view == "full" and clip.contacts is not None
+    if own_labels:  # labels the clip carries (a generated clip's locked feet)
         contacts = np.array(clip.contacts, dtype=bool)
     elif clip.view == "full":
         contacts = detect_stance(grounded, config.contact_height_m, config.contact_speed_mps, config.min_stance_frames)
     else:  # the legs are held standing: both feet stay planted
         contacts = np.ones((clip.n_frames, 4), dtype=bool)
+    if config.swing_clearance == "off" or (config.swing_clearance == "auto" and not own_labels):
+        config = config.replace(w_swing_clearance=0.0)
     result = solve_sequence(
         calib.model, targets, jmap.sites, jmap.weights, contacts, clip.fps,
         view=clip.view, held_joints=jmap.held_joints, config=config,

@@ -402,3 +402,18 @@ def test_swing_feet_clear_the_floor():
     without = _sole_corner_heights(retarget.retarget(low, config=cfg.replace(w_swing_clearance=0.0)))
     assert without[far].min() < CONTACT_TOL_M  # the dragged toes brush the floor
     assert with_rows[far].min() > CONTACT_TOL_M
+
+
+def test_swing_clearance_auto_follows_the_clips_own_labels():
+    # "auto": the rows are on for a clip that brings its stance labels (generated, feet locked to
+    # them) and off where the retargeter detects stance on raw mocap; "on" / "off" everywhere.
+    clip = synth_clip("joy", "walk", duration_s=0.3, fps=30.0)
+    labelled = clip.replace(contacts=retarget.detect_stance(clip))
+    fast = RetargetConfig.fast(iterations=0, offset_rounds=0)
+    used = lambda c, mode: retarget.retarget(c, config=fast.replace(swing_clearance=mode)).config["w_swing_clearance"]  # noqa: E731
+    assert used(labelled, "auto") == fast.w_swing_clearance > 0
+    assert used(clip, "auto") == 0.0
+    assert used(clip, "on") == fast.w_swing_clearance
+    assert used(labelled, "off") == 0.0
+    with pytest.raises(ConfigError, match="swing_clearance"):
+        RetargetConfig(swing_clearance="sometimes")
