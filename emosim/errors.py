@@ -61,8 +61,12 @@ class ConfigError(EmosimError, ValueError):
     """An invalid configuration value or preset name."""
 
 
-class LimitError(ConfigError):
-    """An input larger than a limit of `emosim.limits` (frames, joints, seconds, fps, bytes); says how to raise it."""
+class LimitError(DataError, ConfigError):
+    """An input larger than a limit of `emosim.limits` (frames, joints, seconds, fps, bytes); says how to raise it.
+
+    A DataError (the data is past what is allowed: a loader's callers catch it with the rest of
+    bad input) and a ConfigError (the limit is a setting the user can raise).
+    """
 
     def __init__(self, what: str, value: object, limit: object, env: str, below: bool = False):
         self.what, self.value, self.limit, self.env, self.below = what, value, limit, env, below
