@@ -500,3 +500,15 @@ def test_unwritable_output_names_the_users_path_not_the_temp_file(files):
     line = assert_one_line_failure(run_cli(["data", "convert", files / "clip.npz", "--out", "/proc/x.npz"]),
                                    "/proc/x.npz")
     assert "/proc/.x.npz." not in line
+
+
+@pytest.mark.parametrize("argv", [
+    ["generate", "--model", "m.pt", "--out", "g", "--seconds=--"],
+    ["data", "synth", "--out", "d", "--duration=--"],
+    ["experiment", "case2", "--out", "e", "--seed=--"],
+])
+def test_an_option_given_the_end_of_options_marker_is_refused(tmp_path, argv):
+    # argparse reads `--seconds=--` as an empty list without calling the option's type.
+    result = run_cli([a if not a.endswith((".pt",)) and a not in ("g", "d", "e") else str(tmp_path / a) for a in argv])
+    line = assert_one_line_failure(result, "expected one value")
+    assert argv[-1].split("=")[0] in line

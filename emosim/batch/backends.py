@@ -121,8 +121,16 @@ def local_events(fn: ItemFunction, items: Iterable[BatchItem], shared: Any = Non
             while (pending or in_flight) and broken is None:
                 while pending and len(in_flight) < workers:
                     item = pending.popleft()
+                    try:
+                        future = pool.submit(_pool_task, item)
+                    except BrokenProcessPool as exc:  # a worker died since the last wait: the item never ran
+                        pending.appendleft(item)
+                        broken = exc
+                        break
                     attempts[item.key] += 1
-                    in_flight[pool.submit(_pool_task, item)] = item
+                    in_flight[future] = item
+                if broken is not None:
+                    break
                 done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 for future in done:
                     try:

@@ -72,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the process exit code (0 ok, 2 bad input, 1 failure)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _refuse_empty_values(parser, args)
     try:
         return int(args.func(args) or 0)
     except EmosimError as exc:
@@ -87,6 +88,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"emosim {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _refuse_empty_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """argparse (3.11) reads `--seconds=--` as an empty list without calling the option's type: refuse it.
+
+    Walks the parser and the sub-command parsers the arguments chose.
+    """
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = getattr(args, action.dest, None)
+            if chosen in action.choices:
+                _refuse_empty_values(action.choices[chosen], args)
+        elif action.nargs is None and action.option_strings and getattr(args, action.dest, None) == []:
+            parser.error(f"argument {'/'.join(action.option_strings)}: expected one value, got none ('--')")
 
 
 def _fail(args: argparse.Namespace, message: object, code: int) -> int:
