@@ -17,20 +17,15 @@ import time
 
 os.environ["EMOSIM_MAX_JOINTS"] = "10000000"
 
-from emosim.data.bvh import parse_bvh  # noqa: E402
+from emosim.data.bvh import parse_bvh, stress_hierarchy_bvh  # noqa: E402
 
 
 def wide(n: int) -> str:
-    body = "".join(f"  JOINT j{i}\n  {{\n    OFFSET 0 1 0\n    CHANNELS 1 Zrotation\n  }}\n" for i in range(n))
-    return (f"HIERARCHY\nROOT r\n{{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n{body}}}\n"
-            f"MOTION\nFrames: 1\nFrame Time: 0.01\n" + " ".join(["0"] * (3 + n)) + "\n")
+    return stress_hierarchy_bvh("wide", n)
 
 
 def deep(n: int) -> str:
-    head = "".join(f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n" for i in range(n))
-    return (f"HIERARCHY\nROOT r\n{{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n{head}"
-            "End Site\n{\nOFFSET 0 1 0\n}\n" + "}\n" * n + "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n"
-            + " ".join(["0"] * (3 + n)) + "\n")
+    return stress_hierarchy_bvh("deep", n)
 
 
 def best_of(text: str, repeat: int = 3) -> float:

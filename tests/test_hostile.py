@@ -26,6 +26,7 @@ import pytest
 import torch
 
 from emosim.cli.main import main
+from emosim.data.bvh import stress_hierarchy_bvh
 
 from rnnpb_toy import toy_clip
 
@@ -112,25 +113,12 @@ def save_npz(path: Path, **arrays) -> Path:
 
 
 # ------------------------------------------------------------------ BVH
-def _wide(n: int) -> str:
-    body = "".join(f"  JOINT j{i}\n  {{\n    OFFSET 0 1 0\n    CHANNELS 1 Zrotation\n  }}\n" for i in range(n))
-    return (f"HIERARCHY\nROOT r\n{{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n{body}}}\n"
-            f"MOTION\nFrames: 1\nFrame Time: 0.01\n" + " ".join(["0"] * (3 + n)) + "\n")
-
-
-def _deep(n: int) -> str:
-    head = "".join(f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n" for i in range(n))
-    return (f"HIERARCHY\nROOT r\n{{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n{head}"
-            "End Site\n{\nOFFSET 0 1 0\n}\n" + "}\n" * n + "}\nMOTION\nFrames: 1\nFrame Time: 0.01\n"
-            + " ".join(["0"] * (3 + n)) + "\n")
-
-
 def test_deep_hierarchy_parses_without_recursion(monkeypatch):
     """A 10,000-deep chain (limit raised): parsed with an explicit stack, no RecursionError."""
     from emosim.data.bvh import parse_bvh
 
     monkeypatch.setenv("EMOSIM_MAX_JOINTS", "100000")
-    bvh = parse_bvh(_deep(10_000), "deep.bvh")
+    bvh = parse_bvh(stress_hierarchy_bvh("deep", 10_000), "deep.bvh")
     assert len(bvh.joints) == 10_002 and bvh.parents[-1] == 10_000 and bvh.joints[-1].end_site
 
 
@@ -139,7 +127,7 @@ def test_wide_hierarchy_parses_within_a_minute(tmp_path):
     """20,000 sibling joints (limit raised), which took minutes when parsing was quadratic: a child
     process given 60 s (a hang bound, not a speed assertion)."""
     path = tmp_path / "wide.bvh"
-    path.write_text(_wide(20_000))
+    path.write_text(stress_hierarchy_bvh("wide", 20_000))
     code = ("import sys; from emosim.data.bvh import read_bvh; b = read_bvh(sys.argv[1]); "
             "print(len(b.joints), max(b.parents))")
     env = {**os.environ, "EMOSIM_MAX_JOINTS": "100000"}
@@ -154,7 +142,7 @@ def test_wide_hierarchy_parses_within_a_minute(tmp_path):
 
 def test_too_many_joints_is_one_line_naming_the_limit(tmp_path):
     path = tmp_path / "wide.bvh"
-    path.write_text(_wide(20_000))
+    path.write_text(stress_hierarchy_bvh("wide", 20_000))
     assert_one_line_failure(run_cli(["data", "inspect", path]), "wide.bvh", "EMOSIM_MAX_JOINTS")
 
 
@@ -411,15 +399,24 @@ _NUMBER_OPTIONS = {
 _RENDER_FPS = ["render", "r.npz", "--out", "o.mp4"]
 
 
-@pytest.mark.parametrize("option", sorted(_NUMBER_OPTIONS))
-@pytest.mark.parametrize("value", _BAD_NUMBERS)
+@pytest.mark.parametrize("option,value", [(o, v) for o in sorted(_NUMBER_OPTIONS) for v in _BAD_NUMBERS
+                                          if v not in _NUMBER_OPTIONS[o][1]])
 def test_bad_cli_numbers(tmp_path, option, value):
-    argv, allowed = _NUMBER_OPTIONS[option]
-    if value in allowed:
-        pytest.skip(f"{option} {value} is valid")
+    argv, _ = _NUMBER_OPTIONS[option]
     argv = [str(tmp_path / a) if a.endswith((".pt", ".npz")) or a == "o" else a for a in argv]
     assert_one_line_failure(run_cli(argv + [f"{option}={value}"]), option)
     assert not (tmp_path / "o").exists() and not (tmp_path / "o.pt").exists()
+
+
+@pytest.mark.parametrize("option,value", [(o, v) for o in sorted(_NUMBER_OPTIONS) for v in _NUMBER_OPTIONS[o][1]])
+def test_valid_edge_numbers_pass_parsing(option, value):
+    # The values of _BAD_NUMBERS an option takes (--epochs 0: initialise only; --seed 0; --interval-prior
+    # 0 and 1e9): the parser accepts them as numbers, so the refusals above are the option's own.
+    from emosim.cli.main import build_parser
+
+    argv, _ = _NUMBER_OPTIONS[option]
+    args = build_parser().parse_args(argv + [f"{option}={value}"])
+    assert getattr(args, option.lstrip("-").replace("-", "_")) == float(value)
 
 
 @pytest.mark.parametrize("value", ["0", "nan", "1e9", "-30"])

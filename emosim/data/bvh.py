@@ -54,6 +54,7 @@ __all__ = [
     "positions_to_bvh",
     "clip_to_bvh",
     "write_clip_bvh",
+    "stress_hierarchy_bvh",
 ]
 
 CHANNEL_NAMES: tuple[str, ...] = (
@@ -697,3 +698,21 @@ def write_clip_bvh(path: str | os.PathLike, clip, unit: str = "cm", rotation_ord
                    stretch: bool = False) -> Path:
     """Write a 26-joint `Clip` as BVH (see `clip_to_bvh`), atomically; returns the path."""
     return write_bvh(path, clip_to_bvh(clip, unit, rotation_order, stretch))
+
+
+def stress_hierarchy_bvh(shape: str, n: int) -> str:
+    """A one-frame BVH text with `n` joints under the root: side by side ("wide") or in a chain ("deep").
+
+    Stress inputs for the parser (bench/bvh_hierarchy.py and the hostile-input tests): the parse
+    must stay linear in `n` and never recurse.
+    """
+    if shape == "wide":
+        body = "".join(f"  JOINT j{i}\n  {{\n    OFFSET 0 1 0\n    CHANNELS 1 Zrotation\n  }}\n" for i in range(n))
+        hierarchy = f"ROOT r\n{{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n{body}}}\n"
+    elif shape == "deep":
+        head = "".join(f"JOINT j{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n" for i in range(n))
+        hierarchy = (f"ROOT r\n{{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n{head}"
+                     "End Site\n{\nOFFSET 0 1 0\n}\n" + "}\n" * n + "}\n")
+    else:
+        raise ValueError(f"shape {shape!r}: expected wide or deep")
+    return f"HIERARCHY\n{hierarchy}MOTION\nFrames: 1\nFrame Time: 0.01\n" + " ".join(["0"] * (3 + n)) + "\n"
