@@ -17,7 +17,7 @@ import pytest
 from emosim.batch import BatchItem, item_key, read_parquet_rows, run_batch
 from emosim.errors import ConfigError
 
-pytest.importorskip("pyarrow")
+pytest.importorskip("pyarrow", reason="the batch table is read back from results.parquet: pip install 'emosim[batch]' (in [dev])")
 
 N_ITEMS = 12
 
@@ -61,7 +61,7 @@ def shared():
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    ray = pytest.importorskip("ray")
+    ray = pytest.importorskip("ray", reason="the Ray backend is the optional extra: pip install 'emosim[ray]' (in [dev])")
     from emosim.batch import init_ray
 
     init_ray(num_cpus=2)
@@ -355,3 +355,4 @@ def test_sweep_command_runs_case2_per_seed_and_aggregates(tmp_path, capsys):
     assert summary["accuracy"]["n"] == 2 and summary["accuracy"]["mean"] == pytest.approx(np.mean(accuracy))
     for row in rows:  # each run's own outputs, in its own folder
         assert len(list((out / "runs").glob(f"case2_seed={row['seed']}_*/case2.json"))) == 1
+
