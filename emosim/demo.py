@@ -28,6 +28,7 @@ from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
 
 import numpy as np
 
+from emosim.config_check import check_choices
 from emosim.constants import EMOTIONS
 from emosim.data.clip import Clip
 from emosim.data.metrics import emotion_features
@@ -40,7 +41,7 @@ from emosim.progress import stage
 __all__ = ["DemoConfig", "DemoResult", "build_page", "run_demo", "train_cached"]
 
 _DEMO_VERSION = 1
-_VIDEO_CACHE_VERSION = 1  # bump when rendering changes
+_VIDEO_CACHE_VERSION = 2  # bump when rendering changes (2: RenderQuality in the key; one GL context per worker)
 
 #: The synthetic performer's takes: the networks learn from these; the others are unseen (the test).
 TRAIN_TAKES: tuple[int, ...] = (0, 1)
@@ -66,6 +67,9 @@ class DemoConfig:
         emotions: the emotions of the run (at least two of emosim.constants.EMOTIONS).
         preset_changes: (setting, value) pairs changed in the fast preset (Preset.with_), e.g.
             (("epochs", 20), ("max_iterations", 20)) for a smoke run.
+        video_quality: "fast" draws the bodies alone (no shadows, floor reflection or anti-aliasing; about
+            10x cheaper a frame on a software renderer), "full" the model's whole look
+            (emosim.render.RenderQuality).
     """
 
     out_dir: Path = Path("renders/demo")
@@ -77,8 +81,10 @@ class DemoConfig:
     clip_seconds: float | None = None
     emotions: tuple[str, ...] = EMOTIONS
     preset_changes: tuple[tuple[str, Any], ...] = ()
+    video_quality: Literal["fast", "full"] = "fast"
 
     def __post_init__(self) -> None:
+        check_choices(self, {"video_quality": "demo video_quality"})
         bad = [e for e in self.emotions if e not in EMOTIONS]
         if bad or len(set(self.emotions)) < 2:
             raise ConfigError(f"demo emotions {self.emotions}: expected at least two of {', '.join(EMOTIONS)}")
@@ -110,9 +116,11 @@ class DemoConfig:
         return (320, 240) if self.quick else (640, 480)
 
     @property
-    def shadows(self) -> bool:
-        """Shadows and reflections in the videos (off in the quick run: 3x faster on a software renderer)."""
-        return not self.quick
+    def render_quality(self):
+        """What the videos' frames draw (emosim.render.RenderQuality), from `video_quality`."""
+        from emosim.render import RenderQuality
+
+        return RenderQuality.fast() if self.video_quality == "fast" else RenderQuality()
 
     @property
     def test_takes(self) -> tuple[int, ...]:
@@ -671,7 +679,7 @@ class SingleVideoJob:
     size: tuple[int, int]
     skeleton: np.ndarray
     caption: str
-    shadows: bool
+    quality: Any  # emosim.render.RenderQuality
 
 
 def render_single(job: SingleVideoJob) -> Path:
@@ -679,7 +687,14 @@ def render_single(job: SingleVideoJob) -> Path:
 
     return render_video(job.path, job.model, job.qpos, fps=job.fps, width=job.size[0], height=job.size[1],
                         skeleton=job.skeleton, ghost_offset_m=(0.0, -0.9, 0.0), captions=job.caption,
-                        shadows=job.shadows, show_progress=False)
+                        quality=job.quality, show_progress=False)
+
+
+def _render_job(job: Any) -> Any:
+    """A video stage job in a worker: a single clip (its path) or a grid cell (its frames)."""
+    from emosim.render import render_cell
+
+    return render_single(job) if isinstance(job, SingleVideoJob) else render_cell(job)
 
 
 def _video_cache_path(path: Path, key_items: Sequence[Any]) -> Path:
@@ -702,10 +717,13 @@ def _motion_digest(m: MotionPhysics) -> str:
 
 def video_stage(config: DemoConfig, out: Path, physics: PhysicsStage, pool: _Pool) -> VideoStage:
     """Grid videos (rows emotions, columns stand / walk; the midpoint walks) and single clips of the balance
-    controller's rollouts, with the skeleton ghost beside; each cell and clip rendered in the pool."""
-    from emosim.render import GridCell, render_grid
+    controller's rollouts, with the skeleton ghost beside; every grid cell and clip not in the cache is
+    rendered in one pass over the pool (single clips first: they take longest)."""
+    from emosim.render import GridCell, plan_grid
 
+    quality = config.render_quality
     videos: list[Video] = []
+    plans: list[tuple[Any, Path]] = []  # GridPlan, its cache path
 
     def cell(m: MotionPhysics | None) -> GridCell | None:
         if m is None or m.balance is None:
@@ -714,27 +732,26 @@ def video_stage(config: DemoConfig, out: Path, physics: PhysicsStage, pool: _Poo
         return GridCell(ref.model(), roll.qpos, ref.fps, label=f"{m.name} {m.behaviour} | {_outcome(roll)}",
                         skeleton=ref.target_positions_m[:roll.n_frames])
 
-    def grid(file: str, motions: list[list[MotionPhysics | None]], shadows: bool) -> None:
+    def grid(file: str, motions: list[list[MotionPhysics | None]]) -> None:
         rows = [[cell(m) for m in row] for row in motions]
         key = [[(_motion_digest(m), c.label, c.fps) if c is not None else None for m, c in zip(mr, cr)]
                for mr, cr in zip(motions, rows)]
-        cached = _video_cache_path(out / file, [key, config.cell_size, shadows])
+        cached = _video_cache_path(out / file, [key, config.cell_size, quality.to_dict()])
         if config.cache and cached.is_file():
             _copy_atomic(cached, out / file)
-            return
-        render_grid(out / file, rows, cell_size=config.cell_size, shadows=shadows, map_cells=pool.map, show_progress=False)
-        _copy_atomic(out / file, cached)
+        else:
+            plans.append((plan_grid(out / file, rows, cell_size=config.cell_size, quality=quality), cached))
 
     rows_gen = [[physics.find("generated", b, e) for b in BEHAVIOURS] for e in config.emotions]
     if any(cell(m) for r in rows_gen for m in r):
-        grid("grid_trained.mp4", rows_gen, config.shadows)
+        grid("grid_trained.mp4", rows_gen)
         videos.append(Video("grid_trained.mp4", "Generated from each trained PB, executed in physics by the balance "
                                                 "controller: rows emotions, columns stand / walk (skeleton ghost "
                                                 "beside, outcome in the label)"))
     if not config.quick:
         mids = [m for m in physics.motions if m.origin == "generated" and m.kind == "midpoint" and m.behaviour == "walk"]
         if mids:
-            grid("grid_midpoints_walk.mp4", [[m] for m in mids], True)
+            grid("grid_midpoints_walk.mp4", [[m] for m in mids])
             videos.append(Video("grid_midpoints_walk.mp4",
                                 "Walks generated from the ten PB midpoints ('interval' emotions), in physics"))
 
@@ -755,8 +772,8 @@ def video_stage(config: DemoConfig, out: Path, physics: PhysicsStage, pool: _Poo
         roll.save(out / f"{stem}_rollout.npz")  # what the video shows, frame by frame
         job = SingleVideoJob(out / f"{stem}.mp4", m.reference.model(), roll.qpos, m.reference.fps, config.video_size,
                              m.reference.target_positions_m[:roll.n_frames], f"{caption} | balance: {_outcome(roll)}",
-                             config.shadows)
-        cached = _video_cache_path(job.path, [_motion_digest(m), job.caption, job.fps, job.size, job.shadows])
+                             quality)
+        cached = _video_cache_path(job.path, [_motion_digest(m), job.caption, job.fps, job.size, quality.to_dict()])
         if config.cache and cached.is_file():
             _copy_atomic(cached, job.path)
         else:
@@ -764,8 +781,12 @@ def video_stage(config: DemoConfig, out: Path, physics: PhysicsStage, pool: _Poo
             made.append(cached)
         videos.append(Video(f"{stem}.mp4", f"{note} executed in physics by the balance controller ({_outcome(roll)}), "
                                            "skeleton ghost beside"))
-    for path, cached in zip(pool.map(render_single, todo), made):
-        _copy_atomic(path, cached)
+    results = iter(pool.map(_render_job, todo + [job for plan, _ in plans for job in plan.jobs]))
+    for cached in made:
+        _copy_atomic(next(results), cached)
+    for plan, cached in plans:
+        plan.write([next(results) for _ in plan.jobs])
+        _copy_atomic(plan.path, cached)
     return VideoStage(tuple(videos))
 
 

@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="recompute the networks, physics and videos even if a cached copy exists")
     p.add_argument("--workers", type=int_in(1, 64), default=None,
                    help="processes for the physics and the videos (default: the CPUs available, at most 4)")
+    p.add_argument("--video-quality", choices=("fast", "full"), default="fast",
+                   help="fast (default): the bodies alone; full: also shadows, floor reflection and anti-aliasing "
+                        "(about 10x the rendering time on a software renderer)")
     p.set_defaults(func=_demo)
 
 
@@ -32,6 +35,6 @@ def _demo(args: argparse.Namespace) -> int:
 
         raise DataError(f"--data {args.data}: not a folder; expected a folder of .bvh/.mvnx/.csv/.npz clips")
     index = run_demo(DemoConfig(out_dir=args.out, data=args.data, quick=args.quick, seed=args.seed,
-                                cache=not args.no_cache, workers=args.workers))
+                                cache=not args.no_cache, workers=args.workers, video_quality=args.video_quality))
     print(index)
     return 0

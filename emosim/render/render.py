@@ -1,15 +1,22 @@
 """Off-screen rendering of a qpos sequence (kinematic playback) with an optional skeleton ghost.
 
-`render_frames` opens a mujoco.Renderer, yields frames and closes it: no window,
-no global state. The tracking camera follows a body (the pelvis by default);
-the ghost is the paper's avatar view, the 26 skeleton points joined by lines,
-drawn beside or over the humanoid.
+`render_frames` draws a model's frames into MuJoCo's off-screen buffer and yields
+them: no window. One GL context per process and thread is made on first use and
+reused by every later call (on a software renderer, llvmpipe, making one costs
+about as much as a frame); each call makes and frees its own MuJoCo render
+context for its model. The tracking camera follows a body (the pelvis by
+default); the ghost is the paper's avatar view, the 26 skeleton points joined by
+lines, drawn beside or over the humanoid. `RenderQuality` says what each frame
+draws: shadows, the floor's reflection, multisampling and the roundness of
+spheres and capsules are most of a frame's cost on a software renderer.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
+import threading
 from pathlib import Path
 from typing import Iterator, Sequence
 
@@ -18,7 +25,7 @@ import numpy as np
 from emosim.constants import BONES, NUM_JOINTS, UPPER_BODY_BONES
 from emosim.errors import RenderError, ShapeError
 
-__all__ = ["CameraConfig", "render_frames", "render_video", "draw_caption", "parse_size"]
+__all__ = ["CameraConfig", "RenderQuality", "render_frames", "render_video", "draw_caption", "parse_size"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +45,111 @@ class CameraConfig:
     azimuth_deg: float = 120.0
     elevation_deg: float = -12.0
     lookat_offset_m: tuple[float, float, float] = (0.0, 0.0, -0.1)
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderQuality:
+    """What each frame draws, and how finely: the parts that cost on a software renderer (llvmpipe).
+
+    Attributes:
+        shadows: the light's shadow pass (a depth image of the scene at the model's shadowsize, per frame).
+        reflections: the floor's mirror image (the scene drawn a second time).
+        samples: multisampling (anti-aliasing) samples; None: the model's (`visual/quality offsamples`, 4 by
+            default); 0: off.
+        detail: (slices, stacks) of every sphere and capsule; None: the model's (28 x 16 by default).
+
+    `RenderQuality()` is the model's full look; `RenderQuality.fast()` draws the bodies alone (no shadows,
+    reflections or multisampling, 12 x 8 facets): measured on llvmpipe, 2 cores, 240x180 frames of the demo's
+    walk with its ghost, 17 ms a frame against 160-200 ms (`bench/demo_stages.py --render`).
+    """
+
+    shadows: bool = True
+    reflections: bool = True
+    samples: int | None = None
+    detail: tuple[int, int] | None = None
+
+    def __post_init__(self) -> None:
+        if self.samples is not None and not 0 <= self.samples <= 16:
+            raise RenderError(f"render quality samples {self.samples}: expected 0 (off) to 16")
+        if self.detail is not None and (len(self.detail) != 2 or min(self.detail) < 3 or max(self.detail) > 100):
+            raise RenderError(f"render quality detail {self.detail}: expected (slices, stacks), each 3 to 100")
+
+    @classmethod
+    def fast(cls) -> "RenderQuality":
+        """The bodies alone: no shadows, reflections or multisampling, coarser spheres and capsules."""
+        return cls(shadows=False, reflections=False, samples=0, detail=(12, 8))
+
+    def to_dict(self) -> dict:
+        return {"shadows": self.shadows, "reflections": self.reflections, "samples": self.samples,
+                "detail": None if self.detail is None else list(self.detail)}
+
+
+#: One GL context per (process, thread), made on first use: frames go to MuJoCo's own off-screen buffer,
+#: so the context's size does not bound them.
+_GL_CONTEXTS: dict[tuple[int, int], object] = {}
+
+
+def _gl_context():
+    """This thread's GL context, current."""
+    import mujoco
+
+    key = (os.getpid(), threading.get_ident())
+    ctx = _GL_CONTEXTS.get(key)
+    if ctx is None:
+        ctx = mujoco.GLContext(64, 64)
+        _GL_CONTEXTS[key] = ctx
+    ctx.make_current()
+    return ctx
+
+
+class _Frames:
+    """MuJoCo's render context for one model at one frame size and quality, on this thread's GL context."""
+
+    def __init__(self, model, width: int, height: int, quality: RenderQuality, max_geom: int):
+        import mujoco
+
+        from emosim.render.backend import gl_error
+
+        model = copy.copy(model)  # the caller's model keeps its buffer size and quality settings
+        model.vis.global_.offwidth, model.vis.global_.offheight = width, height  # the buffer holds the frame
+        if quality.samples is not None:
+            model.vis.quality.offsamples = quality.samples
+        if quality.detail is not None:
+            model.vis.quality.numslices, model.vis.quality.numstacks = quality.detail
+        self.model, self.quality = model, quality
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self.option = mujoco.MjvOption()
+        self.rect = mujoco.MjrRect(0, 0, width, height)
+        self.pixels = np.empty((height, width, 3), dtype=np.uint8)
+        try:
+            _gl_context()
+            self.context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.context)
+        except Exception as exc:
+            raise RenderError(gl_error(str(exc))) from exc
+
+    def update(self, data, camera) -> None:
+        import mujoco
+
+        if isinstance(camera, int):
+            cam = mujoco.MjvCamera()
+            cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, camera
+            camera = cam
+        mujoco.mjv_updateScene(self.model, data, self.option, None, camera, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.quality.shadows
+        self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.quality.reflections
+
+    def render(self) -> np.ndarray:
+        import mujoco
+
+        _gl_context()
+        mujoco.mjr_render(self.rect, self.scene, self.context)
+        mujoco.mjr_readPixels(self.pixels, None, self.rect, self.context)
+        return np.flipud(self.pixels).copy()
+
+    def close(self) -> None:
+        _gl_context()
+        self.context.free()
 
 
 #: Largest video side in pixels (8K); more exhausts the off-screen buffer and memory.
@@ -110,6 +222,7 @@ def render_frames(
     captions: str | Sequence[str] | None = None,
     frame_indices: Sequence[int] | None = None,
     shadows: bool = True,
+    quality: RenderQuality | None = None,
 ) -> Iterator[np.ndarray]:
     """Yield RGB frames (height, width, 3) uint8 of `qpos` played back kinematically.
 
@@ -123,10 +236,9 @@ def render_frames(
         captions: one text for every frame, or one per frame.
         frame_indices: which rows of qpos to render (default all).
         shadows: draw shadows and floor reflections (about 3x slower on a software renderer).
+        quality: what each frame draws (RenderQuality); when given, `shadows` is not read.
     """
     import mujoco
-
-    from emosim.render.backend import gl_error
 
     qpos = np.asarray(qpos, dtype=np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
@@ -143,14 +255,10 @@ def render_frames(
             raise RenderError(f"captions: got {len(captions)}; expected one per frame ({qpos.shape[0]})")
         caption_at = lambda t: captions[t]  # noqa: E731
 
-    # The off-screen buffer must hold the frame.
-    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    if quality is None:
+        quality = RenderQuality(shadows=shadows, reflections=shadows)
     data = mujoco.MjData(model)
-    try:
-        renderer = mujoco.Renderer(model, height=height, width=width, max_geom=max(10000, 4 * model.ngeom + 200))
-    except Exception as exc:
-        raise RenderError(gl_error(str(exc))) from exc
+    renderer = _Frames(model, width, height, quality, max_geom=max(10000, 4 * model.ngeom + 200))
     try:
         if isinstance(camera, str):
             cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
@@ -178,10 +286,7 @@ def render_frames(
                 if skeleton is not None and offset.any():
                     look = look + offset / 2  # frame the body and its ghost together
                 cam.lookat[:] = look
-            renderer.update_scene(data, camera=cam)
-            if not shadows:
-                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-                renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            renderer.update(data, cam)
             if skeleton is not None:
                 _add_skeleton(renderer.scene, skeleton[t], offset)
             frame = renderer.render()
@@ -204,7 +309,7 @@ def render_video(
 ) -> Path:
     """Render `qpos` (recorded at `fps`) to an .mp4 or .gif at `out_fps` (default min(fps, 30)); atomic.
 
-    Extra keyword arguments go to `render_frames` (camera, skeleton, ghost_offset_m, captions, shadows).
+    Extra keyword arguments go to `render_frames` (camera, skeleton, ghost_offset_m, captions, shadows, quality).
     Returns the written path.
     """
     from emosim.progress import progress
