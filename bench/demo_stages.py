@@ -13,6 +13,15 @@ iterations of the fast preset; defaults keep it a smoke run of a few minutes).
 Usage: python bench/demo_stages.py [--old 0347948] [--full] [--emotions joy,sadness]
        [--seconds 1] [--epochs 30] [--iterations 20] [--workers 2] [--out DIR]
 The machine may be shared: the CPU seconds say what the wall seconds do not.
+
+--against REV instead runs `emosim demo` of git revision REV (exported with git archive) and of this
+tree, each in its own process on a fresh cache with the same settings, and prints their stage times
+side by side (CPU here + in workers) and whether the report's numbers are the same (plausibility,
+contact path, recognition tables, features). OMP/MKL thread settings are cleared for both, as for a
+user. --epochs 0 --iterations 0 keep the fast preset's own training and recognition lengths.
+
+--render prints the CPU per frame of the demo's grid cell and single clip (a retargeted synthetic walk
+with its skeleton ghost) at each emosim.render.RenderQuality, in this process.
 """
 
 from __future__ import annotations
@@ -61,6 +70,87 @@ def _run(label: str, fn) -> tuple[float, float, dict]:
     return wall, cpu + sum(t["workers_cpu_s"] for t in summary.get("stage_times", [])), summary
 
 
+_CHILD = """
+import sys, json
+from pathlib import Path
+from emosim.demo import DemoConfig, run_demo
+kw = json.loads(sys.argv[1])
+kw["out_dir"] = Path(kw["out_dir"])
+kw["emotions"] = tuple(kw["emotions"])
+kw["preset_changes"] = tuple(tuple(c) for c in kw["preset_changes"])
+if __name__ == "__main__":
+    run_demo(DemoConfig(**kw))
+"""
+
+#: Files whose numbers must not depend on how the demo is scheduled or rendered.
+_SAME_FILES = ("plausibility.json", "contact_path.json", "data_features.md", "generated_features.md")
+
+
+def against(args) -> None:
+    """`emosim demo` of revision args.against and of this tree, each in a fresh process and cache."""
+    out = args.out or Path(tempfile.mkdtemp(prefix="demo_against_"))
+    out.mkdir(parents=True, exist_ok=True)
+    base = out / f"tree_{args.against}"
+    if not base.is_dir():
+        base.mkdir()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.against], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+    changes = [[k, v] for k, v in (("epochs", args.epochs), ("max_iterations", args.iterations)) if v]
+    times = {}
+    for label, tree in ((args.against, base), ("this tree", ROOT)):
+        folder = out / ("before" if tree == base else "after")
+        kw = {"out_dir": str(folder), "quick": not args.full, "emotions": args.emotions.split(","),
+              "clip_seconds": args.seconds, "preset_changes": changes, "workers": args.workers}
+        env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+        env.update(PYTHONPATH=str(tree), EMOSIM_CACHE=str(folder) + "_cache", EMOSIM_NO_PROGRESS="1")
+        (out / "child.py").write_text(_CHILD)
+        wall = time.perf_counter()
+        subprocess.run([sys.executable, str(out / "child.py"), json.dumps(kw)], cwd=str(tree), env=env, check=True)
+        wall = time.perf_counter() - wall
+        summary = json.loads((folder / "summary.json").read_text())
+        times[label] = ({t["stage"]: t for t in summary["stage_times"]}, wall)
+    (before, wall_b), (after, wall_a) = times[args.against], times["this tree"]
+    print(f"\n{'stage':14s} {'CPU before':>11s} {'CPU after':>10s} {'wall before':>12s} {'wall after':>11s}")
+    for name in before:
+        cpu = [t[name]["cpu_s"] + t[name]["workers_cpu_s"] for t in (before, after)]
+        print(f"{name:14s} {cpu[0]:11.1f} {cpu[1]:10.1f} {before[name]['wall_s']:12.1f} {after[name]['wall_s']:11.1f}")
+    total = [sum(t[n]["cpu_s"] + t[n]["workers_cpu_s"] for n in t) for t in (before, after)]
+    print(f"{'total':14s} {total[0]:11.1f} {total[1]:10.1f} {wall_b:12.1f} {wall_a:11.1f}   (wall: the whole process)")
+    print(f"CPU before / after: {total[0] / total[1]:.2f}; wall before / after: {wall_b / wall_a:.2f}")
+    files = list(_SAME_FILES) + sorted(p.name for p in (out / "before").glob("table2*.csv"))
+    for name in files:
+        a, b = out / "before" / name, out / "after" / name
+        same = a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes()
+        print(f"  {name}: {'identical' if same else 'DIFFERENT (or missing)'}")
+    print(f"outputs under {out}")
+
+
+def render_costs() -> None:
+    """CPU per frame of the demo's cell and single-clip sizes at each RenderQuality."""
+    from retarget import RetargetConfig, retarget
+
+    from emosim.data.synth import synth_clip
+    from emosim.demo import DemoConfig
+    from emosim.render import RenderQuality, render_frames
+
+    ref = retarget(synth_clip("joy", "walk", duration_s=1.0, fps=60.0), config=RetargetConfig.fast())
+    qpos, skeleton = ref.qpos, ref.target_positions_m
+    frames = list(range(0, qpos.shape[0], 2))
+    config = DemoConfig()
+    print(f"{'size':>9s} {'quality':>8s} {'ms CPU / frame':>15s}")
+    for size in (config.cell_size, config.video_size):
+        costs = {}
+        for name, quality in (("full", RenderQuality()), ("fast", RenderQuality.fast())):
+            next(render_frames(ref.model(), qpos, *size, skeleton=skeleton, frame_indices=[0], quality=quality))
+            cpu = time.process_time()
+            for _ in render_frames(ref.model(), qpos, *size, skeleton=skeleton, captions="joy walk",
+                                   frame_indices=frames, quality=quality):
+                pass
+            costs[name] = (time.process_time() - cpu) / len(frames) * 1000
+            print(f"{size[0]:>4d}x{size[1]:<4d} {name:>8s} {costs[name]:15.1f}")
+        print(f"{'':9s} full / fast {costs['full'] / costs['fast']:.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--old", default="0347948", help="git revision of the old demo")
@@ -71,8 +161,15 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: a temporary one)")
+    parser.add_argument("--against", default=None, metavar="REV",
+                        help="compare `emosim demo` of git revision REV with this tree instead (see above)")
+    parser.add_argument("--render", action="store_true", help="only the per-frame render cost of each quality")
     args = parser.parse_args()
     os.environ.setdefault("EMOSIM_NO_PROGRESS", "1")
+    if args.render:
+        return render_costs()
+    if args.against:
+        return against(args)
 
     from emosim import demo
     from emosim.model import config as model_config

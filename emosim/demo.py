@@ -511,22 +511,45 @@ def _preset(config: DemoConfig):
     return get_preset("fast").with_(**dict(config.preset_changes))
 
 
-def _trained(name: str, clips: Sequence[Clip], config: DemoConfig, view: str | None = None,
-             pb_distance: bool = True) -> TrainedNet:
-    net, info = train_cached(list(clips), _preset(config), view=view, use_cache=config.cache, name=f"demo_{name}")
-    return TrainedNet(name, net, bool(info["cached"]), str(info["checkpoint"]), float(info["train_seconds"]),
-                      None if info["final_loss"] is None else float(info["final_loss"]),
-                      float(net.min_pb_distance()) if pb_distance else None)
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrainJob:
+    """Train (or load from the cache) one of the demo's networks: a worker's job."""
+
+    name: str
+    clips: tuple[Clip, ...]
+    preset: Any  # emosim.model.Preset
+    view: str | None
+    use_cache: bool
+
+    def run(self) -> dict[str, Any]:
+        """train_cached's info (the checkpoint holds the network)."""
+        return train_cached(list(self.clips), self.preset, view=self.view, use_cache=self.use_cache,
+                            name=f"demo_{self.name}")[1]
 
 
-def training_stage(config: DemoConfig, data: DataStage) -> TrainingStage:
-    """One RNNPB per behaviour with at least two emotions, and the upper-body one on the Kinect clips (cached)."""
+def _train_job(job: TrainJob) -> dict[str, Any]:
+    return job.run()
+
+
+def training_stage(config: DemoConfig, data: DataStage, pool: _Pool | None = None) -> TrainingStage:
+    """One RNNPB per behaviour with at least two emotions, and the upper-body one on the Kinect clips (cached);
+    the networks train side by side in the pool (one torch thread each: the same weights as on more threads,
+    bit for bit, for a fifth of the CPU; measured)."""
+    from emosim.model.checkpoint import load_checkpoint
+
+    preset = _preset(config)
+    jobs = [TrainJob(b, tuple(c for c in data.train if c.behaviour == b), preset, None, config.cache)
+            for b in BEHAVIOURS if len({c.emotion for c in data.train if c.behaviour == b}) >= 2]
+    if data.kinect_train:
+        jobs.append(TrainJob("upper", data.kinect_train, preset, "upper", config.cache))
     nets = {}
-    for behaviour in BEHAVIOURS:
-        clips = [c for c in data.train if c.behaviour == behaviour]
-        if len({c.emotion for c in clips}) >= 2:
-            nets[behaviour] = _trained(behaviour, clips, config)
-    upper = _trained("upper", data.kinect_train, config, view="upper", pb_distance=False) if data.kinect_train else None
+    for job, info in zip(jobs, (pool or _Pool(1)).map(_train_job, jobs)):
+        net, _ = load_checkpoint(info["checkpoint"])
+        nets[job.name] = TrainedNet(job.name, net, bool(info["cached"]), str(info["checkpoint"]),
+                                    float(info["train_seconds"]),
+                                    None if info["final_loss"] is None else float(info["final_loss"]),
+                                    float(net.min_pb_distance()) if job.view is None else None)
+    upper = nets.pop("upper", None)
     return TrainingStage(nets, upper)
 
 
@@ -856,13 +879,19 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
     pool = _Pool(config.n_workers)
     clock = _Clock(pool)
     n_stages = 8
+    import torch
+
+    threads = torch.get_num_threads()
+    # One thread here too (as in the workers): the demo's networks are small, and one thread gives the same
+    # weights and recognitions bit for bit as two, for a fifth of the CPU (measured on 2 cores).
+    torch.set_num_threads(1)
     try:
         stage(f"1/{n_stages} data: " + ("synthesising emotional stand/walk clips" if config.data is None
                                          else f"loading {config.data}"))
         data = clock.run("data", lambda: data_stage(config, out))
         stage(f"    {len(data.train)} training clips, {len(data.test)} held-out clips")
         stage(f"2/{n_stages} learning mode: one RNNPB per behaviour (fast preset; cached)")
-        training = clock.run("training", lambda: training_stage(config, data))
+        training = clock.run("training", lambda: training_stage(config, data, pool))
         stage(f"3/{n_stages} recognition mode (Case 2: PB distances between trained and recognised emotions)")
         recognition = clock.run("recognition", lambda: recognition_stage(config, out, data, training))
         stage(f"4/{n_stages} generation mode: every trained PB and the midpoints")
@@ -873,6 +902,7 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
         videos = clock.run("videos", lambda: video_stage(config, out, physics, pool))
     finally:
         pool.close()
+        torch.set_num_threads(threads)
     stage(f"7/{n_stages} summary")
     result = DemoResult(config, data, training, recognition, generation, physics, videos, tuple(clock.times))
     atomic_write_json(out / "summary.json", _summary(result))
