@@ -84,6 +84,16 @@ if __name__ == "__main__":
 
 #: Files whose numbers must not depend on how the demo is scheduled or rendered.
 _SAME_FILES = ("plausibility.json", "contact_path.json", "data_features.md", "generated_features.md")
+#: Report fields that are wall-clock measurements of the run itself.
+_CLOCK_FIELDS = ("wall_time_s", "realtime_factor")
+
+
+def _without_clock(value):
+    if isinstance(value, dict):
+        return {k: _without_clock(v) for k, v in value.items() if k not in _CLOCK_FIELDS}
+    if isinstance(value, list):
+        return [_without_clock(v) for v in value]
+    return value
 
 
 def against(args) -> None:
@@ -120,8 +130,13 @@ def against(args) -> None:
     files = list(_SAME_FILES) + sorted(p.name for p in (out / "before").glob("table2*.csv"))
     for name in files:
         a, b = out / "before" / name, out / "after" / name
-        same = a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes()
-        print(f"  {name}: {'identical' if same else 'DIFFERENT (or missing)'}")
+        if not (a.is_file() and b.is_file()):
+            print(f"  {name}: missing")
+        elif a.suffix == ".json":
+            same = _without_clock(json.loads(a.read_text())) == _without_clock(json.loads(b.read_text()))
+            print(f"  {name}: {'the same numbers' if same else 'DIFFERENT'} (apart from {', '.join(_CLOCK_FIELDS)})")
+        else:
+            print(f"  {name}: {'identical' if a.read_bytes() == b.read_bytes() else 'DIFFERENT'}")
     print(f"outputs under {out}")
 
 

@@ -250,7 +250,8 @@ def _worker_init() -> None:
 class _Pool:
     """Runs independent jobs in worker processes (inline with one worker) and sums the workers' CPU seconds.
 
-    `map` has the builtin's signature and keeps the order of its items.
+    `map` has the builtin's signature and keeps the order of its items; `submit` starts one job now and
+    returns a `_Pending` whose `result()` waits for it (a job's CPU seconds count when its result is taken).
     """
 
     def __init__(self, workers: int):
@@ -258,24 +259,50 @@ class _Pool:
         self.worker_cpu_s = 0.0
         self._executor: ProcessPoolExecutor | None = None
 
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
-        items = list(items)
-        if self.workers <= 1 or len(items) <= 1:
-            return iter([fn(x) for x in items])
+    def _started(self) -> ProcessPoolExecutor:
         if self._executor is None:
             import multiprocessing
 
             # spawn, not fork: the parent holds torch's thread pool and GL state, which do not survive a fork.
             self._executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                                  initializer=_worker_init)
-        results = list(self._executor.map(_timed_call, [fn] * len(items), items))
-        self.worker_cpu_s += sum(cpu for _, cpu in results)
-        return iter([r for r, _ in results])
+        return self._executor
+
+    def submit(self, fn: Callable[[Any], Any], item: Any) -> "_Pending":
+        """Start fn(item) in a worker (with one worker: run it when its result is asked for, here)."""
+        if self.workers <= 1:
+            return _Pending(self, call=lambda: fn(item))
+        return _Pending(self, future=self._started().submit(_timed_call, fn, item))
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        items = list(items)
+        if len(items) <= 1:
+            return iter([fn(x) for x in items])
+        pending = [self.submit(fn, x) for x in items]
+        return iter([p.result() for p in pending])
 
     def close(self) -> None:
         if self._executor is not None:
             self._executor.shutdown()
             self._executor = None
+
+
+class _Pending:
+    """A job started by `_Pool.submit`: `result()` waits for it once and adds its CPU seconds to the pool's."""
+
+    _UNSET = object()
+
+    def __init__(self, pool: _Pool, future=None, call: Callable[[], Any] | None = None):
+        self._pool, self._future, self._call, self._value = pool, future, call, self._UNSET
+
+    def result(self) -> Any:
+        if self._value is self._UNSET:
+            if self._future is None:
+                self._value = self._call()
+            else:
+                self._value, cpu = self._future.result()
+                self._pool.worker_cpu_s += cpu
+        return self._value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -531,19 +558,28 @@ def _train_job(job: TrainJob) -> dict[str, Any]:
     return job.run()
 
 
-def training_stage(config: DemoConfig, data: DataStage, pool: _Pool | None = None) -> TrainingStage:
-    """One RNNPB per behaviour with at least two emotions, and the upper-body one on the Kinect clips (cached);
-    the networks train side by side in the pool (one torch thread each: the same weights as on more threads,
-    bit for bit, for a fifth of the CPU; measured)."""
-    from emosim.model.checkpoint import load_checkpoint
-
+def start_training(config: DemoConfig, data: DataStage, pool: _Pool) -> list[tuple[TrainJob, "_Pending"]]:
+    """Start the demo's networks in the pool: one RNNPB per behaviour with at least two emotions, and the
+    upper-body one on the Kinect clips (synthetic data), each trained or read from the cache."""
     preset = _preset(config)
     jobs = [TrainJob(b, tuple(c for c in data.train if c.behaviour == b), preset, None, config.cache)
-            for b in BEHAVIOURS if len({c.emotion for c in data.train if c.behaviour == b}) >= 2]
+            for b in _network_behaviours(data)]
     if data.kinect_train:
         jobs.append(TrainJob("upper", data.kinect_train, preset, "upper", config.cache))
+    return [(job, pool.submit(_train_job, job)) for job in jobs]
+
+
+def training_stage(config: DemoConfig, data: DataStage, pool: _Pool,
+                   started: list[tuple[TrainJob, "_Pending"]] | None = None) -> TrainingStage:
+    """The networks `start_training` started (None: started here), loaded from their checkpoints.
+
+    They train side by side in the pool, one torch thread each: the same weights as on more threads, bit
+    for bit, for a fifth of the CPU (measured; tests/test_demo.py checks the weights)."""
+    from emosim.model.checkpoint import load_checkpoint
+
     nets = {}
-    for job, info in zip(jobs, (pool or _Pool(1)).map(_train_job, jobs)):
+    for job, pending in start_training(config, data, pool) if started is None else started:
+        info = pending.result()
         net, _ = load_checkpoint(info["checkpoint"])
         nets[job.name] = TrainedNet(job.name, net, bool(info["cached"]), str(info["checkpoint"]),
                                     float(info["train_seconds"]),
@@ -622,36 +658,65 @@ def generation_stage(config: DemoConfig, out: Path, training: TrainingStage) -> 
     return GenerationStage(tuple(motions), rows)
 
 
-def physics_stage(config: DemoConfig, out: Path, data: DataStage, training: TrainingStage,
-                  generation: GenerationStage, pool: _Pool) -> PhysicsStage:
-    """Retarget + track + report every generated motion (midpoints only in the full run) and each source clip;
-    write plausibility.json / .md, the per-emotion walk plot and the contact-path comparison."""
+def _network_behaviours(data: DataStage) -> tuple[str, ...]:
+    """The behaviours the demo trains a network for: those with clips of at least two emotions."""
+    return tuple(b for b in BEHAVIOURS if len({c.emotion for c in data.train if c.behaviour == b}) >= 2)
+
+
+def _physics_settings(config: DemoConfig):
+    """(retarget.RetargetConfig, emosim.evaluate.ReportConfig) of the demo's physics."""
     from retarget import RetargetConfig
 
-    from emosim.evaluate import ReportConfig, report_markdown
-    from emosim.plots import plot_feature_bars
+    from emosim.evaluate import ReportConfig
     from emosim.sim import TrackConfig
 
     rcfg = RetargetConfig.fast() if config.quick else RetargetConfig()
     # Whole rollouts (not stopped at a fall), so the videos show what happened.
     report_config = ReportConfig(modes=("balance", "pd") if config.quick else ("balance", "pd", "assist"),
                                  self_collision=not config.quick, track=TrackConfig(stop_on_fall=False))
-    specs: list[tuple[Origin, str, str, str | None, np.ndarray | None]] = []
-    jobs: list[MotionJob] = []
-    for m in generation.motions:
-        if m.target.kind == "trained" or not config.quick:
-            specs.append(("generated", m.behaviour, m.target.name, m.target.kind, m.target.pb))
-            jobs.append(MotionJob(f"{m.behaviour} {m.target.name}", m.clip, rcfg, report_config, config.cache))
-    for behaviour in ("walk",) if config.quick else tuple(training.behaviours):
+    return rcfg, report_config
+
+
+Spec = tuple[Origin, str, str, "str | None", "np.ndarray | None"]  # origin, behaviour, name, kind, pb
+
+
+def start_source_physics(config: DemoConfig, data: DataStage, pool: _Pool) -> list[tuple[Spec, "_Pending"]]:
+    """Start the physics of each behaviour's source clips (one per emotion) in the pool: they need no network,
+    so they run while the networks train; `physics_stage` takes their results."""
+    rcfg, report_config = _physics_settings(config)
+    started = []
+    for behaviour in ("walk",) if config.quick else _network_behaviours(data):
         for e in config.emotions:
             src = next((c for c in data.train if c.behaviour == behaviour and c.emotion == e), None)
             if src is None:
                 continue
             src = src.resample(config.sim_fps) if src.fps > config.sim_fps else src
-            specs.append(("source", behaviour, e, None, None))
-            jobs.append(MotionJob(f"{behaviour} {e} (source)", src, rcfg, report_config, config.cache))
-    motions = tuple(MotionPhysics(origin, behaviour, name, kind, pb, ref, report, roll)
-                    for (origin, behaviour, name, kind, pb), (ref, report, roll) in zip(specs, pool.map(run_motion, jobs)))
+            job = MotionJob(f"{behaviour} {e} (source)", src, rcfg, report_config, config.cache)
+            started.append((("source", behaviour, e, None, None), pool.submit(run_motion, job)))
+    return started
+
+
+def physics_stage(config: DemoConfig, out: Path, data: DataStage, training: TrainingStage,
+                  generation: GenerationStage, pool: _Pool,
+                  sources: list[tuple[Spec, "_Pending"]] | None = None) -> PhysicsStage:
+    """Retarget + track + report every generated motion (midpoints only in the full run) and each source clip
+    (`sources`: as `start_source_physics` started them; None: started here); write plausibility.json / .md,
+    the per-emotion walk plot and the contact-path comparison."""
+    from emosim.evaluate import report_markdown
+    from emosim.plots import plot_feature_bars
+
+    rcfg, report_config = _physics_settings(config)
+    if sources is None:
+        sources = start_source_physics(config, data, pool)
+    started: list[tuple[Spec, _Pending]] = []
+    for m in generation.motions:
+        if m.target.kind == "trained" or not config.quick:
+            job = MotionJob(f"{m.behaviour} {m.target.name}", m.clip, rcfg, report_config, config.cache)
+            started.append((("generated", m.behaviour, m.target.name, m.target.kind, m.target.pb),
+                            pool.submit(run_motion, job)))
+    started += sources
+    motions = tuple(MotionPhysics(origin, behaviour, name, kind, pb, *pending.result())
+                    for (origin, behaviour, name, kind, pb), pending in started)
     reports = [m.report for m in motions]
     atomic_write_json(out / "plausibility.json", [r.to_dict() for r in reports])
     atomic_write_text(out / "plausibility.md", report_markdown(reports))
@@ -891,13 +956,16 @@ def run_demo(config: DemoConfig = DemoConfig()) -> Path:
         data = clock.run("data", lambda: data_stage(config, out))
         stage(f"    {len(data.train)} training clips, {len(data.test)} held-out clips")
         stage(f"2/{n_stages} learning mode: one RNNPB per behaviour (fast preset; cached)")
-        training = clock.run("training", lambda: training_stage(config, data, pool))
+        networks = start_training(config, data, pool)
+        # The source clips' physics needs no network: it starts now, in the workers the training leaves free.
+        sources = start_source_physics(config, data, pool)
+        training = clock.run("training", lambda: training_stage(config, data, pool, networks))
         stage(f"3/{n_stages} recognition mode (Case 2: PB distances between trained and recognised emotions)")
         recognition = clock.run("recognition", lambda: recognition_stage(config, out, data, training))
         stage(f"4/{n_stages} generation mode: every trained PB and the midpoints")
         generation = clock.run("generation", lambda: generation_stage(config, out, training))
         stage(f"5/{n_stages} retarget + track (balance, pd, assist) + plausibility report ({pool.workers} workers)")
-        physics = clock.run("physics", lambda: physics_stage(config, out, data, training, generation, pool))
+        physics = clock.run("physics", lambda: physics_stage(config, out, data, training, generation, pool, sources))
         stage(f"6/{n_stages} videos: grid (rows emotions, columns stand / walk) and single clips, in physics")
         videos = clock.run("videos", lambda: video_stage(config, out, physics, pool))
     finally:

@@ -134,6 +134,9 @@ def test_demo_config_rejects_bad_values(tmp_path):
         DemoConfig(emotions=("joy",))
     with pytest.raises(ConfigError, match="workers 0"):
         DemoConfig(workers=0)
+    with pytest.raises(ConfigError, match="unknown demo video_quality 'pretty'; expected one of fast, full"):
+        DemoConfig(video_quality="pretty")
+    assert DemoConfig().render_quality.shadows is False and DemoConfig(video_quality="full").render_quality.shadows
     assert DemoConfig(quick=True).video_size == (320, 240) and DemoConfig().cell_size == (240, 180)
 
 
@@ -156,3 +159,26 @@ def test_train_cached_reuses_the_checkpoint(tmp_path, monkeypatch):
                      ("pb_0.30_0.60", "mixture")]
     _, info3 = train_cached(clips[:1] + [synth_clip("fear", "stand", duration_s=0.5, fps=30.0)], preset, name="t")
     assert not info3["cached"], "other data, other cache entry"
+
+
+def test_demo_networks_train_the_same_on_one_thread_as_on_two():
+    """The demo trains on one torch thread per process (a fifth of the CPU); that must not change the
+    network: the demo's layer sizes on short clips give the same weights bit for bit on one and two threads."""
+    import torch
+
+    from emosim.data.synth import synth_clip
+    from emosim.model import get_preset
+    from emosim.model.train import train
+
+    clips = [synth_clip(e, "walk", duration_s=1.0, fps=30.0) for e in ("joy", "sadness")]
+    preset = get_preset("fast").with_(epochs=4)
+    threads = torch.get_num_threads()
+    weights = []
+    try:
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            weights.append(train(clips, preset).model.net.state_dict())
+    finally:
+        torch.set_num_threads(threads)
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])

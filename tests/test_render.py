@@ -105,3 +105,40 @@ def test_grid_video_tiles_cells(tmp_path, model):
     assert frames[:, :24, :32].mean() > 20
     with pytest.raises(RenderError, match="rows of different lengths"):
         render_grid(tmp_path / "bad.mp4", [[a, b], [a]], show_progress=False)
+
+
+def test_render_quality_fast_drops_the_shadow_and_leaves_the_model_alone():
+    import mujoco
+
+    from emosim.render import RenderQuality
+
+    model = mujoco.MjModel.from_xml_string(XML.replace('<light pos="0 0 4"/>', '<light pos="0 -3 4" dir="0 1 -1"/>'))
+    q = _qpos(1)
+    width, samples = model.vis.global_.offwidth, model.vis.quality.offsamples
+    full = next(render_frames(model, q, width=64, height=48)).astype(int)
+    fast = next(render_frames(model, q, width=64, height=48, quality=RenderQuality.fast())).astype(int)
+    no_shadow = next(render_frames(model, q, width=64, height=48, shadows=False)).astype(int)
+    # The body's shadow on the floor: pixels the full look darkens that the fast one leaves lit.
+    assert ((fast - full).min(axis=2) > 40).sum() > 10
+    assert ((no_shadow - full).min(axis=2) > 40).sum() > 10
+    assert (model.vis.global_.offwidth, model.vis.quality.offsamples) == (width, samples), "the caller's model is unchanged"
+    with pytest.raises(RenderError, match="samples 17"):
+        RenderQuality(samples=17)
+    with pytest.raises(RenderError, match=r"detail \(2, 8\)"):
+        RenderQuality(detail=(2, 8))
+
+
+def test_the_reused_gl_context_gives_the_same_frames_after_other_models_and_sizes(model):
+    """One GL context serves every call in a thread: a frame rendered again after another model at another
+    size and quality is the same, bit for bit."""
+    import mujoco
+
+    from emosim.render import RenderQuality
+
+    other = mujoco.MjModel.from_xml_string(XML.replace('rgba="1 0 0 1"', 'rgba="0 0 1 1"'))
+    q = _qpos(2)
+    first = np.stack(list(render_frames(model, q, width=64, height=48)))
+    blue = next(render_frames(other, q, width=40, height=30, quality=RenderQuality.fast()))
+    again = np.stack(list(render_frames(model, q, width=64, height=48)))
+    assert blue.shape == (30, 40, 3) and (blue[..., 2] > blue[..., 0] + 80).sum() > 10
+    assert np.array_equal(first, again)
