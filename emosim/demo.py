@@ -8,10 +8,15 @@ static index.html linking everything.
 
 Each stage is a function returning a frozen record (`DataStage`, `TrainedNet`,
 `RecognitionResult`, `GenerationStage`, `PhysicsStage`, `VideoStage`); `build_page`
-only formats those records. The physics of each motion (retarget + report) and
-each video cell run in `DemoConfig.workers` processes; a motion's reference,
-report and balance rollout, each recognition and each rendered video are cached under
-$EMOSIM_CACHE keyed by everything that changes them, so a rerun skips them.
+only formats those records. The networks' training, the physics of each motion
+(retarget + report) and each video cell and clip run in `DemoConfig.workers`
+processes, one torch thread each; the source clips' physics, which needs no network,
+starts while the networks train. The videos draw the bodies alone by default
+(`video_quality="fast"`; "full" adds shadows, the floor's reflection and
+anti-aliasing at about 10x the rendering cost on a software renderer). A network,
+a motion's reference, report and balance rollout, each recognition and each
+rendered video are cached under $EMOSIM_CACHE keyed by everything that changes
+them, so a rerun skips them.
 """
 
 from __future__ import annotations

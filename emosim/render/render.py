@@ -59,8 +59,9 @@ class RenderQuality:
         detail: (slices, stacks) of every sphere and capsule; None: the model's (28 x 16 by default).
 
     `RenderQuality()` is the model's full look; `RenderQuality.fast()` draws the bodies alone (no shadows,
-    reflections or multisampling, 12 x 8 facets): measured on llvmpipe, 2 cores, 240x180 frames of the demo's
-    walk with its ghost, 17 ms a frame against 160-200 ms (`bench/demo_stages.py --render`).
+    reflections or multisampling, 12 x 8 facets): on llvmpipe (2 cores, machine shared) a 240x180 frame of a
+    walk with its ghost took 11 ms CPU against 124 ms, a 640x480 one 18 against 185
+    (`python bench/demo_stages.py --render`).
     """
 
     shadows: bool = True
