@@ -65,7 +65,8 @@ class DemoConfig:
             trained PBs only in physics).
         seed: seed of every random step.
         cache: reuse trained networks, physics rollouts and videos from the cache ($EMOSIM_CACHE).
-        workers: processes for the physics and the videos (None: the CPUs this process may use, at most 4);
+        workers: processes for the training, the physics and the videos (None: the CPUs this process may use,
+            at most 4);
             they are spawned, so a script calling run_demo with more than one needs the
             `if __name__ == "__main__":` guard.
         clip_seconds: length of synthetic and generated clips (None: 2 s quick, 4 s full).

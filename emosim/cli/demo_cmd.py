@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cache", action="store_true",
                    help="recompute the networks, physics and videos even if a cached copy exists")
     p.add_argument("--workers", type=int_in(1, 64), default=None,
-                   help="processes for the physics and the videos (default: the CPUs available, at most 4)")
+                   help="processes for the training, physics and videos (default: the CPUs available, at most 4)")
     p.add_argument("--video-quality", choices=("fast", "full"), default="fast",
                    help="fast (default): the bodies alone; full: also shadows, floor reflection and anti-aliasing "
                         "(about 10x the rendering time on a software renderer)")
