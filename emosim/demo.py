@@ -288,8 +288,9 @@ class _Pool:
         return iter([p.result() for p in pending])
 
     def close(self) -> None:
+        """Stop the workers; jobs not yet started are dropped (after an error, the run stops without them)."""
         if self._executor is not None:
-            self._executor.shutdown()
+            self._executor.shutdown(cancel_futures=True)
             self._executor = None
 
 

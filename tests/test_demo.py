@@ -182,3 +182,35 @@ def test_demo_networks_train_the_same_on_one_thread_as_on_two():
         torch.set_num_threads(threads)
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+def _fail(_):
+    raise ValueError("the first job fails")
+
+
+def _mark(path):
+    import time
+    from pathlib import Path
+
+    time.sleep(0.3)
+    Path(path).write_text("ran")
+    return path
+
+
+@pytest.mark.slow
+def test_worker_pool_drops_queued_jobs_when_the_run_stops(tmp_path):
+    """A run that stops on an error does not wait for the jobs still queued in the pool (the source clips'
+    physics is queued while the networks train): close() cancels those not started."""
+    from emosim.demo import _Pool
+
+    pool = _Pool(2)
+    try:
+        failing = pool.submit(_fail, None)
+        queued = [pool.submit(_mark, str(tmp_path / f"job{i}")) for i in range(20)]
+        with pytest.raises(ValueError, match="first job fails"):
+            failing.result()
+    finally:
+        pool.close()
+    ran = len(list(tmp_path.glob("job*")))
+    assert ran < len(queued), f"all {ran} queued jobs ran before the pool closed"
+    assert pool.worker_cpu_s == 0.0, "no result was taken, so no CPU was counted"
