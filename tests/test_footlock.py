@@ -76,6 +76,25 @@ def test_stance_flags_fill_short_gaps_and_drop_short_runs():
     assert not stance_flags(np.repeat(col[:, None], 4, axis=1), 30.0, FootLockConfig(threshold=0.95)).any()
 
 
+def test_stance_flags_bridge_short_flights_and_the_clip_edges():
+    """A walk has no flight: a hand-over where every channel dips under the threshold keeps the
+    points that were down; so do the frames before the first stance and after the last."""
+    T = 30
+    v = np.zeros((T, 4))
+    v[6:14, 0] = v[6:16, 1] = 0.9  # right heel, right ball
+    v[17:25, 2] = v[17:27, 3] = 0.9  # left foot lands one frame after the right ball lifts
+    flags = stance_flags(v, fps=30.0)
+    assert flags.any(axis=1).all()  # no frame without a point down
+    assert flags[16, 1] and not flags[16, 0] and not flags[16, 2:].any()  # the gap: the right ball kept
+    assert flags[:6, :2].all() and not flags[:6, 2:].any()  # before the first stance: its points
+    assert flags[27:, 3].all() and not flags[27:, :3].any()  # after the last: its points (the left ball)
+    off = stance_flags(v, 30.0, FootLockConfig(bridge_s=0.0))
+    assert not off[16].any() and not off[:6].any() and not off[27:].any()
+    wide = v.copy()
+    wide[17:20] = 0.0  # a 4-frame (0.13 s) flight in the middle is longer than bridge_s: left alone
+    assert not stance_flags(wide, 30.0)[16:20].any()
+
+
 def test_lift_off_rises_at_an_angle(walk):
     """Released, a ball rises at least as far as it moves (clearance 2 on its target; the rigid foot
     gives some of it back), where without clearance it skims the floor."""

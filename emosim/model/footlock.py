@@ -59,6 +59,16 @@ class FootLockConfig:
             own minimum (`emosim.data.metrics.STANCE_MIN_S`).
         min_gap_s: shorter gaps between two stance runs of a point are filled (a
             channel dipping under the threshold for a frame is not a step).
+        bridge_s: a stretch no longer than this with no point in stance, between two that
+            have one, keeps the points of its frame before in stance: a walk has no flight,
+            the trailing toe stays down until the leading heel lands. Generated midpoints
+            hand over with one or two frames where every channel is under the threshold
+            (Bandai seed 0, joy+anger at 30 Hz: 21 % of frames had no point in stance, feet
+            on the floor moving 0.5-1 m/s unlocked). A clip does not begin or end in
+            flight either: frames before its first stance take that stance's points, frames
+            after its last the last's (the same midpoint's first 0.2 s, the transient from
+            its borrowed start pose, had both feet on the floor and no channel over the
+            threshold: 93 % of its 11 cm/s skate after retargeting). 0 turns all of it off.
         blend_s: the lock is blended in over this before touch-down and out over
             this after lift-off.
         root_follow: shift the body by the stance feet's slide (step 1).
@@ -84,6 +94,7 @@ class FootLockConfig:
     threshold: float = 0.5
     min_stance_s: float = STANCE_MIN_S
     min_gap_s: float = 0.07
+    bridge_s: float = 0.07
     blend_s: float = 0.1
     root_follow: bool = True
     smooth_s: float = 0.5
@@ -96,7 +107,7 @@ class FootLockConfig:
             raise ConfigError(f"foot lock threshold {self.threshold}: expected a value in (0, 1)")
         if not 0.0 < self.reach <= 1.0:
             raise ConfigError(f"foot lock reach {self.reach}: expected a value in (0, 1]")
-        for name in ("min_stance_s", "min_gap_s", "blend_s", "smooth_s", "lower_s", "clearance"):
+        for name in ("min_stance_s", "min_gap_s", "bridge_s", "blend_s", "smooth_s", "lower_s", "clearance"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"foot lock {name}={getattr(self, name)}: expected a value >= 0")
 
@@ -106,7 +117,8 @@ def _frames(seconds: float, fps: float) -> int:
 
 
 def stance_flags(values: np.ndarray, fps: float, config: FootLockConfig = FootLockConfig()) -> np.ndarray:
-    """(T, 4) stance flags from contact channels (T, 4): thresholded, short gaps filled, short runs dropped."""
+    """(T, 4) stance flags from contact channels (T, 4): thresholded, short gaps filled, short runs dropped,
+    short flights bridged."""
     flags = np.asarray(values) > config.threshold
     gap = _frames(config.min_gap_s, fps)
     if gap > 1:  # a gap is a run of False: fill those shorter than `gap` that lie between two runs
@@ -114,7 +126,17 @@ def stance_flags(values: np.ndarray, fps: float, config: FootLockConfig = FootLo
         edges = np.cumsum(flags, axis=0)
         inside = (edges > 0) & (edges < edges[-1:])  # after the first True and before the last
         flags = flags | (inner & inside)
-    return drop_short_runs(flags, max(1, _frames(config.min_stance_s, fps)))
+    flags = drop_short_runs(flags, max(1, _frames(config.min_stance_s, fps)))
+    bridge = _frames(config.bridge_s, fps)
+    if bridge > 0 and flags.any():
+        for s, e in _runs(~flags.any(axis=1)):
+            if s == 0:  # the clip does not begin in flight: the first feet down were down before
+                flags[:e] |= flags[e]
+            elif e == len(flags):  # ... nor end in it
+                flags[s:] |= flags[s - 1]
+            elif e - s <= bridge:
+                flags[s:e] |= flags[s - 1]
+    return flags
 
 
 def _runs(col: np.ndarray) -> list[tuple[int, int]]:
