@@ -37,6 +37,12 @@ class BalanceConfig:
         orient_kp, orient_kd, w_orient: pelvis and thorax orientation in the world frame.
         com_kp, com_kd, w_com: centre-of-mass acceleration, reached through the contact forces.
         com_max_feedback: the centre-of-mass feedback's horizontal part is capped at this (m/s^2).
+        dcm_gain: 0 (off) or the rate (1/s) at which the divergent component of motion (capture
+            point) error decays: the horizontal centre-of-mass acceleration then comes from a
+            centre of pressure p_ref + (1 + dcm_gain / w) (xi - xi_ref) clipped into the support
+            (dcm_margin_m inside the hull of the contact points) instead of com_kp / com_kd
+            feedback, so it never asks for more than the feet can give
+            (ComTask.dcm_horizontal).
         angmom_gain, w_angmom: the contact forces' moment about the centre of mass asks
             dL/dt = angmom_gain * (L_ref - L) (per unit mass).
         com_follows_feet: the centre-of-mass target moves by this fraction of the mean offset of
@@ -66,6 +72,22 @@ class BalanceConfig:
             (off: on the 28 Bandai walks it completes as many, 17, but not the same ones);
             release_lead_s: so much ahead of the reference (the
             corner unloads before it has to lift).
+        phase_gain: reference phase adaptation (0: off): while the body's centre of mass leads
+            the reference's by lead seconds along the reference's path, the reference clock runs
+            1 + phase_gain * lead times as fast, never slower than real time, at most
+            1 + phase_max_rate, and at most phase_max_lead_s ahead of simulation time (below
+            phase_min_speed_mps of reference speed it does not move ahead). Past the
+            reference's end the last pose is held at rest. Rollouts are still judged
+            against the reference at simulation time.
+        late_depth_m: a foot the schedule has down that does not touch yet (a late landing) is
+            aimed this far below its reference height, so it reaches the floor in finite time.
+        sensed_landing: a swing foot whose box touches the floor (a corner within touch_m) after
+            `sensed_phase` of its scheduled swing is landed at once, before the schedule says so:
+            its touching corners carry force, the rest of that box's sole is pulled down, and the
+            swing task lets go (the schedule's own stance flags are unchanged; a foot the
+            schedule puts down that does not touch yet is still swing).
+        sensed_phase: the swing phase in [0, 1] from which a touch counts as a landing (earlier,
+            a scuffing toe would plant the foot mid-swing).
         clearance_m: extra swing-foot height at mid-swing (half a sine over the swing), so a
             toe that the reference lifts 1 cm does not scuff.
         place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
@@ -87,6 +109,8 @@ class BalanceConfig:
     com_kd: float = 20.0
     w_com: float = 300.0
     com_max_feedback: float = 1.0e9
+    dcm_gain: float = 0.0
+    dcm_margin_m: float = 0.01
     angmom_gain: float = 10.0
     w_angmom: float = 0.0
     com_follows_feet: float = 0.0
@@ -110,6 +134,13 @@ class BalanceConfig:
     stance_speed_mps: float = 0.75
     release_height_m: float = 0.008
     release_lead_s: float = 0.0
+    late_depth_m: float = 0.0
+    phase_gain: float = 0.0
+    phase_max_rate: float = 0.3
+    phase_max_lead_s: float = 0.3
+    phase_min_speed_mps: float = 0.1
+    sensed_landing: bool = False
+    sensed_phase: float = 0.6
     clearance_m: float = 0.04
     place_lat_pos: float = 1.0
     place_lat_vel: float = 0.5
@@ -123,6 +154,10 @@ class BalanceConfig:
                 raise ConfigError(f"BalanceConfig.{f.name} = {value!r}: expected a non-negative number")
         if self.control_hz <= 0 or self.cutoff_hz <= 0 or self.resample_hz <= 0:
             raise ConfigError("BalanceConfig: control_hz, cutoff_hz and resample_hz must be > 0")
+        if self.phase_max_rate > 1:
+            raise ConfigError(f"BalanceConfig.phase_max_rate = {self.phase_max_rate!r}: expected at most 1 (twice real time)")
+        if self.sensed_phase > 1:
+            raise ConfigError(f"BalanceConfig.sensed_phase = {self.sensed_phase!r}: expected a swing phase in [0, 1]")
         if not 0 < self.mu <= 2:
             raise ConfigError(f"BalanceConfig.mu = {self.mu!r}: expected a friction coefficient in (0, 2]")
 

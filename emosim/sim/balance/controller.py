@@ -60,6 +60,8 @@ class BalanceController:
     Attributes:
         qp_failures: solves that did not return an optimum (the previous torques were kept).
         solves: QP solves so far; solve_seconds: time spent in the solver.
+        lead_max_s, lead_sum_s, rate_max: with config.phase_gain > 0, the largest and the summed
+            (over solves) lead of the reference clock over simulation time, and its largest rate.
         last: the latest plan: "qdd" (nv,), "forces" (nc, 3), "points" (nc, 3), "tau" (nu,).
     """
 
@@ -82,12 +84,12 @@ class BalanceController:
         self.damping_dt = model.opt.timestep * model.dof_damping if implicit else np.zeros(nv)
         c = config
         self.posture = PostureTask(c.joint_kp, c.joint_kd, c.w_joint)
-        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass, c.com_max_feedback)
+        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass, c.com_max_feedback, c.dcm_gain, c.dcm_margin_m)
         self.tasks = [
             OrientationTask(HUMANOID_ROOT_BODY, c.orient_kp, c.orient_kd, c.w_orient, nv),
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),
             *(SwingFootTask(s, c.swing_kp, c.swing_kd, c.w_swing, nv, c.clearance_m, c.place_lat_pos,
-                            c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel) for s in range(2)),
+                            c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
@@ -104,6 +106,10 @@ class BalanceController:
         self._warm: tuple[int, np.ndarray] | None = None
         self._com_offset = np.zeros(2)
         self._control_dt = 1.0 / config.control_hz
+        self._clock: tuple[float, float] | None = None  # (simulation time, reference time) of the last step
+        self._rate = 1.0
+        self.lead_max_s = self.lead_sum_s = 0.0
+        self.rate_max = 1.0
         self.last: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ context
@@ -117,8 +123,14 @@ class BalanceController:
         """
         rot = data.geom_xmat[self.box_geoms].reshape(-1, 3, 3)
         corners = data.geom_xpos[self.box_geoms][:, None, :] + np.einsum("gij,gcj->gci", rot, self.box_corners)
-        stance, corner_down = self.ref.stance[frame], self.ref.corner_down[frame]
+        stance, corner_down = self.ref.stance[frame].copy(), self.ref.corner_down[frame].copy()
         touch = corners[..., 2] < self.config.touch_m
+        if self.config.sensed_landing:
+            # A foot that comes down before the schedule says so lands: its touching corners carry
+            # force at once and the rest of its sole is brought down (the landing rows below).
+            early = self.sensed_landing(frame, touch, stance)
+            stance[early] = True
+            corner_down[early] = True
         points, bodies, landing, landing_bodies = [], [], [], []
         feet = np.zeros(2, dtype=int)
         for b in range(4):
@@ -138,8 +150,51 @@ class BalanceController:
         return (np.concatenate(points) if points else empty, np.array(bodies, dtype=int), feet,
                 np.array(landing) if landing else empty, np.array(landing_bodies, dtype=int))
 
+    def sensed_landing(self, frame: int, touch: np.ndarray, stance: np.ndarray) -> np.ndarray:
+        """(4,) boxes that touch the floor (a corner within `touch_m`) in the late part of their
+        foot's swing (phase >= sensed_phase) while the schedule still has the foot in the air."""
+        phase = self.ref.swing_phase[frame]
+        out = np.zeros(4, dtype=bool)
+        for b in range(4):
+            side = BOX_FOOT[b]
+            if stance[2 * side] or stance[2 * side + 1] or not touch[b].any():
+                continue
+            if np.isfinite(phase[side]) and phase[side] >= self.config.sensed_phase:
+                out[b] = True
+        return out
+
+    def reference_time(self, t: float) -> float:
+        """The reference time the controller tracks at simulation time t: t itself, or with
+        `phase_gain` > 0 a clock that runs faster (never slower) while the body's centre of mass
+        leads the reference's along its path, at most `phase_max_rate` faster and
+        `phase_max_lead_s` ahead. The rollout is still judged against the reference at t."""
+        c = self.config
+        if c.phase_gain <= 0:
+            return t
+        if self._clock is None or t < self._clock[0]:
+            self._clock = (t, t)
+        t_prev, tau = self._clock
+        tau = min(tau + self._rate * (t - t_prev), t + c.phase_max_lead_s)
+        tau = max(tau, t)
+        self._clock = (t, tau)
+        self.lead_max_s = max(self.lead_max_s, tau - t)
+        self.lead_sum_s += tau - t
+        self.rate_max = max(self.rate_max, self._rate)
+        return tau
+
+    def _update_rate(self, ctx: StepContext) -> None:
+        """The reference clock's rate for the next step from how far (in time) the body leads."""
+        c = self.config
+        v = ctx.s["com_vel"][:2]
+        speed = float(np.linalg.norm(v))
+        if speed < c.phase_min_speed_mps:
+            self._rate = 1.0
+            return
+        lead_s = float((ctx.com[:2] - ctx.s["com"][:2]) @ v) / speed**2
+        self._rate = 1.0 + min(max(c.phase_gain * lead_s, 0.0), c.phase_max_rate)
+
     def context(self, data: mujoco.MjData, t: float) -> StepContext:
-        """Everything the tasks read at time t (data after mj_step1 or mj_forward)."""
+        """Everything the tasks read at reference time t (data after mj_step1 or mj_forward)."""
         m, ref = self.model, self.ref
         frame = ref.frame(t)
         points, bodies, feet, landing, landing_bodies = self.contact_points(data, frame)
@@ -160,6 +215,11 @@ class BalanceController:
             mujoco.mj_subtreeVel(m, data)
             angmom = data.subtree_angmom[self.root].copy()
         sample = ref.sample(t)
+        if t >= ref.duration_s and self.config.phase_gain > 0:
+            # A clock run ahead of the reference's end holds its last pose, at rest.
+            for k in sample:
+                if not (k in ("qpos", "com") or k.endswith(".pos") or k.endswith(".quat")):
+                    sample[k] = np.zeros_like(sample[k])
         if self.config.com_follows_feet > 0 and feet.any():
             # Where the feet really are: a foot placed off its reference footprint moves the
             # support, and the centre-of-mass target moves with it (the next steps, aimed at the
@@ -176,8 +236,10 @@ class BalanceController:
 
     # ------------------------------------------------------------------ QP
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:
-        """Torques (nu,) for the state in `data` at reference time t (call after mj_step1)."""
-        ctx = self.context(data, t)
+        """Torques (nu,) for the state in `data` at simulation time t (call after mj_step1)."""
+        ctx = self.context(data, self.reference_time(t))
+        if self.config.phase_gain > 0:
+            self._update_rate(ctx)
         m, nv, c = self.model, self.nv, self.config
         nc = ctx.points.shape[0]
         nr = 4 * nc

@@ -19,7 +19,7 @@ from emosim.constants import HUMANOID_ROOT_BODY
 from emosim.sim.balance.reference import FOOT_BODIES, ControlReference
 
 __all__ = ["StepContext", "TaskRows", "PostureTask", "OrientationTask", "ComTask", "AngularMomentumTask", "SwingFootTask",
-           "StanceFootTask", "LandingTask", "ContactTask", "GRAVITY"]
+           "StanceFootTask", "LandingTask", "ContactTask", "GRAVITY", "clip_to_support"]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -140,8 +140,10 @@ class ComTask:
 
     name = "com"
 
-    def __init__(self, kp: float, kd: float, weight: float, mass: float, max_feedback: float = np.inf):
+    def __init__(self, kp: float, kd: float, weight: float, mass: float, max_feedback: float = np.inf,
+                 dcm_gain: float = 0.0, dcm_margin_m: float = 0.01):
         self.kp, self.kd, self.weight, self.mass, self.max_feedback = kp, kd, weight, mass, max_feedback
+        self.dcm_gain, self.dcm_margin_m = dcm_gain, dcm_margin_m
 
     def desired(self, ctx: StepContext) -> np.ndarray:
         s = ctx.s
@@ -150,7 +152,28 @@ class ComTask:
         horizontal = np.linalg.norm(feedback[:2])
         if horizontal > self.max_feedback:
             feedback[:2] *= self.max_feedback / horizontal
-        return s["com_acc"] + feedback
+        acc = s["com_acc"] + feedback
+        if self.dcm_gain > 0 and ctx.points.shape[0] > 0:
+            acc[:2] = self.dcm_horizontal(ctx)
+        return acc
+
+    def dcm_horizontal(self, ctx: StepContext) -> np.ndarray:
+        """(2,) horizontal centre-of-mass acceleration from divergent-component-of-motion feedback.
+
+        On the linear inverted pendulum (height z, w = sqrt((g + zdd) / z)) the DCM xi = c + v / w
+        obeys xi' = w (xi - p) with p the centre of pressure. Asking p = p_ref + (1 + k / w)
+        (xi - xi_ref) makes the DCM error decay at rate k; that centre of pressure is clipped into
+        the support (the contact points' hull, `dcm_margin_m` inside), so the acceleration asked
+        for, w^2 (c - p), is one the feet can give: what is left of the error is for the steps.
+        """
+        s = ctx.s
+        z = max(float(ctx.com[2]), 0.2)
+        g_eff = max(-GRAVITY[2] + float(s["com_acc"][2]), 1.0)
+        w = np.sqrt(g_eff / z)
+        p_ref = s["com"][:2] - s["com"][2] / g_eff * s["com_acc"][:2]
+        err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
+        p = clip_to_support(p_ref + (1.0 + self.dcm_gain / w) * err, ctx.points[:, :2], self.dcm_margin_m)
+        return w * w * (ctx.com[:2] - p)
 
     def rows(self, ctx: StepContext) -> TaskRows | None:
         nc = ctx.points.shape[0]
@@ -158,6 +181,35 @@ class ComTask:
             return None
         total = ctx.basis.reshape(nc, 3, -1).sum(axis=0) / self.mass  # (3, 4 nc)
         return TaskRows(self.name, self.weight, self.desired(ctx) - GRAVITY, force=total)
+
+
+def clip_to_support(p: np.ndarray, points: np.ndarray, margin_m: float) -> np.ndarray:
+    """(2,) the point p, or where it is outside the convex hull of `points` (N, 2), the nearest
+    point of the hull moved `margin_m` toward the hull's centroid (at most to the centroid)."""
+    from emosim.contact import convex_hull
+
+    hull = convex_hull(points)
+    centre = hull.mean(axis=0)
+    n = len(hull)
+    if n >= 3:
+        edges = np.roll(hull, -1, axis=0) - hull
+        cross = edges[:, 0] * (p[1] - hull[:, 1]) - edges[:, 1] * (p[0] - hull[:, 0])
+        if np.all(cross >= 0):  # inside a counter-clockwise hull
+            return np.array(p, dtype=float)
+    if n == 1:
+        return hull[0].astype(float)
+    segments = [(hull[i], hull[(i + 1) % n]) for i in range(n if n >= 3 else 1)]
+    best, best_d = None, np.inf
+    for a, b in segments:
+        ab = b - a
+        u = 0.0 if ab @ ab < 1e-18 else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
+        q = a + u * ab
+        d = float(np.sum((p - q) ** 2))
+        if d < best_d:
+            best, best_d = q, d
+    inward = centre - best
+    dist = float(np.linalg.norm(inward))
+    return best + inward * (min(margin_m, dist) / dist) if dist > 1e-12 else best
 
 
 class AngularMomentumTask:
@@ -199,8 +251,9 @@ class SwingFootTask:
     """
 
     def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
-                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float):
+                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0):
         self.side, self.body = side, FOOT_BODIES[side]
+        self.late_depth_m = late_depth_m
         self.kp, self.kd, self.weight = kp, kd, weight
         self.clearance_m = clearance_m
         self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
@@ -230,6 +283,10 @@ class SwingFootTask:
         phase = ref.swing_phase[ctx.frame, self.side]
         if np.isfinite(phase):
             target[2] += self.clearance_m * np.sin(np.pi * phase)
+        elif self.late_depth_m > 0:
+            # Scheduled down but not touching: a PD target on the floor is approached ever more
+            # slowly (its last few mm take ~0.2 s at these gains); one below it is reached.
+            target[2] -= self.late_depth_m
         qd = d.qvel
         lin = (s[self.body + ".lin_acc"] + self.kp * (target - d.xpos[b])
                + self.kd * (s[self.body + ".lin"] - self._jac.jacp @ qd))

@@ -1,0 +1,165 @@
+"""The balance controller's optional mechanisms (off by default): sensed landing, late-landing
+depth, capture-point (DCM) feedback and reference phase adaptation. Each test checks the
+behaviour the option exists for, against the same state without it."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from emosim.sim.balance import BalanceConfig, BalanceController, ControlReference, balance_model
+from emosim.sim.balance.reference import FOOT_BODIES
+from emosim.sim.balance.tasks import clip_to_support
+
+
+@pytest.fixture(scope="module")
+def motor():
+    return balance_model()
+
+
+def _standing(model, frames):
+    return np.tile(model.qpos0, (frames, 1))
+
+
+def _state(model, qpos=None, qvel=None):
+    data = mujoco.MjData(model)
+    data.qpos[:] = model.qpos0 if qpos is None else qpos
+    if qvel is not None:
+        data.qvel[:] = qvel
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def test_clip_to_support_keeps_inside_points_and_pulls_outside_ones_in():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5]])
+    np.testing.assert_allclose(clip_to_support(np.array([0.3, 0.6]), square, 0.1), [0.3, 0.6])
+    out = clip_to_support(np.array([2.0, 0.5]), square, 0.1)
+    np.testing.assert_allclose(out, [0.9, 0.5])  # nearest edge point, moved 0.1 toward the centre
+    corner = clip_to_support(np.array([-1.0, -1.0]), square, 0.1)
+    assert 0 < corner[0] < 0.1 and corner[0] == pytest.approx(corner[1])
+    np.testing.assert_allclose(clip_to_support(np.array([0.5, 3.0]), square[:2], 0.1), [0.5, 0.0])  # a line of support
+
+
+def _left_foot_in_the_air_schedule(model, frames):
+    """A stand whose schedule has the left foot in swing for the whole clip (its sole stays on the floor)."""
+    contacts = np.zeros((frames, 4), dtype=bool)
+    contacts[:, :2] = True
+    # stance_height_m=0: only the flags schedule a box, so the left foot is a swing that ends at the clip's end;
+    # com_plan off: the centre of mass stays between the feet (a plan would move it over the right foot).
+    return contacts, dict(stance_height_m=0.0, com_plan=False)
+
+
+def _left_load(ctl, data, t):
+    ctl.compute(data, t)
+    left = ctl.model.body(FOOT_BODIES[1]).id
+    forces, points = ctl.last["forces"], ctl.last["points"]
+    ctx = ctl.context(data, t)
+    on_left = np.isin(ctx.point_body, [b for b in range(ctl.model.nbody) if ctl.model.body_parentid[b] == left or b == left])
+    assert points.shape[0] == on_left.shape[0]
+    return float(forces[on_left, 2].sum()) / (ctl.mass * 9.81), bool(ctx.feet_down[1])
+
+
+def test_a_foot_that_lands_early_takes_load_at_once(motor):
+    frames = 60
+    contacts, kw = _left_foot_in_the_air_schedule(motor, frames)
+    late_t = 0.8 * (frames - 1) / 120.0  # swing phase 0.8: past sensed_phase
+    early_t = 0.2 * (frames - 1) / 120.0  # phase 0.2: a scuff, not a landing
+    data = _state(motor)
+    for sensed in (False, True):
+        cfg = BalanceConfig(**kw, sensed_landing=sensed)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        load, down = _left_load(ctl, data, late_t)
+        if sensed:
+            assert down and load > 0.2, (down, load)  # it carries a share of the weight this very step
+        else:
+            assert not down and load == 0.0  # the schedule alone: the touching foot is still swing
+        load_early, down_early = _left_load(ctl, data, early_t)
+        assert not down_early and load_early == 0.0
+
+
+def test_a_late_foot_is_aimed_below_the_floor(motor):
+    # The whole body 1 cm up: the schedule has both feet down, neither touches, both are swing.
+    q = motor.qpos0.copy()
+    q[2] += 0.01
+    data = _state(motor, q)
+    target = {}
+    for depth in (0.0, 0.03):
+        cfg = BalanceConfig(late_depth_m=depth)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, 30), 120.0, None, cfg), cfg)
+        ctx = ctl.context(data, 0.05)
+        assert not ctx.feet_down.any()
+        rows = {r.name: r for r in ctl.task_rows(ctx)}
+        target[depth] = rows["right_foot_swing_position"].target
+    # The asked vertical acceleration is swing_kp * depth lower; the horizontal rows are unchanged.
+    assert target[0.03][2] == pytest.approx(target[0.0][2] - BalanceConfig().swing_kp * 0.03)
+    np.testing.assert_allclose(target[0.03][:2], target[0.0][:2])
+    # A foot in its scheduled swing (phase defined) is not aimed lower.
+    contacts, kw = _left_foot_in_the_air_schedule(motor, 60)
+    swing = {}
+    for depth in (0.0, 0.03):
+        cfg = BalanceConfig(**kw, late_depth_m=depth)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, 60), 120.0, contacts, cfg), cfg)
+        ctx = ctl.context(data, 0.2)
+        swing[depth] = {r.name: r for r in ctl.task_rows(ctx)}["left_foot_swing_position"].target
+    np.testing.assert_allclose(swing[0.03], swing[0.0])
+
+
+def test_dcm_feedback_never_asks_for_a_centre_of_pressure_outside_the_feet(motor):
+    from emosim.contact import convex_hull
+    from emosim.sim.balance.complan import halfplanes
+
+    qvel = np.zeros(motor.nv)
+    qvel[0] = 0.8  # the whole body sliding forward at 0.8 m/s over a stand reference
+    data = _state(motor, qvel=qvel)
+    implied = {}
+    for gain in (0.0, 3.0):
+        cfg = BalanceConfig(dcm_gain=gain)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, 30), 120.0, None, cfg), cfg)
+        ctx = ctl.context(data, 0.05)
+        acc = ctl.com_task.desired(ctx)
+        w2 = 9.81 / ctx.com[2]
+        cop = ctx.com[:2] - acc[:2] / w2  # the centre of pressure that acceleration needs (inverted pendulum)
+        A, b = halfplanes(convex_hull(ctx.points[:, :2]), 0.0)
+        implied[gain] = float(np.max(A @ cop - b))  # > 0: outside the support by that much
+        assert acc[0] < 0  # both brake
+    assert implied[0.0] > 0.05  # PD feedback asks for a centre of pressure far past the toes
+    assert -0.011 < implied[3.0] < -0.002  # DCM feedback: inside the feet, by about the margin
+
+
+def test_phase_adaptation_runs_the_clock_ahead_only_while_the_body_leads():
+    import torch
+
+    from emosim.data.synth import synth_clip
+    from retarget import RetargetConfig, retarget
+
+    torch.set_num_threads(1)
+    walk = retarget(synth_clip("neutral", "walk", subject="s1", duration_s=1.5, fps=60.0), config=RetargetConfig.fast())
+    m = balance_model(walk.spec())
+    cfg = BalanceConfig(phase_gain=2.0, phase_max_rate=0.3, phase_max_lead_s=0.005)
+    cref = ControlReference(m, walk.qpos, walk.fps, walk.contacts, cfg)
+    t0 = 0.5
+    k = cref.frame(t0)
+    heading = cref.com_vel[k, :2] / np.linalg.norm(cref.com_vel[k, :2])
+    dt = 1.0 / cfg.control_hz
+    for shift, leads in ((0.4, True), (-0.4, False)):
+        ctl = BalanceController(m, cref, cfg)
+        q = cref.qpos[k].copy()
+        q[:2] += shift * heading  # the body 40 cm ahead of (or behind) the reference along its path
+        data = _state(m, q, cref.qvel[k])
+        for i in range(20):
+            ctl.compute(data, t0 + i * dt)
+        if leads:
+            # The clock ran at its capped rate until it was the capped lead ahead.
+            assert ctl.rate_max == pytest.approx(1.3) and ctl.lead_max_s == pytest.approx(0.005)
+        else:
+            assert ctl.rate_max == 1.0 and ctl.lead_max_s == 0.0  # never slower than real time
+    assert BalanceController(m, cref, BalanceConfig()).reference_time(0.7) == 0.7  # off by default
+
+
+def test_option_ranges_are_checked():
+    from emosim.errors import ConfigError
+
+    for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0)):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            BalanceConfig(**bad)
