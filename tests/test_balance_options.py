@@ -105,7 +105,7 @@ def test_a_late_foot_is_aimed_below_the_floor(motor):
     np.testing.assert_allclose(swing[0.03], swing[0.0])
 
 
-def test_dcm_feedback_never_asks_for_a_centre_of_pressure_outside_the_feet(motor):
+def test_dcm_and_clipped_feedback_never_ask_for_a_centre_of_pressure_outside_the_feet(motor):
     from emosim.contact import convex_hull
     from emosim.sim.balance.complan import halfplanes
 
@@ -113,18 +113,19 @@ def test_dcm_feedback_never_asks_for_a_centre_of_pressure_outside_the_feet(motor
     qvel[0] = 0.8  # the whole body sliding forward at 0.8 m/s over a stand reference
     data = _state(motor, qvel=qvel)
     implied = {}
-    for gain in (0.0, 3.0):
-        cfg = BalanceConfig(dcm_gain=gain)
+    for name, kw in (("pd", {}), ("dcm", dict(dcm_gain=3.0)), ("clipped pd", dict(com_clip_cop=True))):
+        cfg = BalanceConfig(**kw)
         ctl = BalanceController(motor, ControlReference(motor, _standing(motor, 30), 120.0, None, cfg), cfg)
         ctx = ctl.context(data, 0.05)
         acc = ctl.com_task.desired(ctx)
         w2 = 9.81 / ctx.com[2]
         cop = ctx.com[:2] - acc[:2] / w2  # the centre of pressure that acceleration needs (inverted pendulum)
         A, b = halfplanes(convex_hull(ctx.points[:, :2]), 0.0)
-        implied[gain] = float(np.max(A @ cop - b))  # > 0: outside the support by that much
+        implied[name] = float(np.max(A @ cop - b))  # > 0: outside the support by that much
         assert acc[0] < 0  # both brake
-    assert implied[0.0] > 0.05  # PD feedback asks for a centre of pressure far past the toes
-    assert -0.011 < implied[3.0] < -0.002  # DCM feedback: inside the feet, by about the margin
+    assert implied["pd"] > 0.05  # PD feedback asks for a centre of pressure far past the toes
+    for name in ("dcm", "clipped pd"):
+        assert -0.011 < implied[name] < -0.002, name  # inside the feet, by about the margin
 
 
 def test_phase_adaptation_runs_the_clock_ahead_only_while_the_body_leads():

@@ -43,6 +43,9 @@ class BalanceConfig:
             (dcm_margin_m inside the hull of the contact points) instead of com_kp / com_kd
             feedback, so it never asks for more than the feet can give
             (ComTask.dcm_horizontal).
+        com_clip_cop: keep the com_kp / com_kd acceleration, but where its inverted-pendulum
+            centre of pressure c - a / w^2 lies outside the support, use the one clipped into it
+            (dcm_margin_m inside): the PD gains where the feet can give them, no more elsewhere.
         angmom_gain, w_angmom: the contact forces' moment about the centre of mass asks
             dL/dt = angmom_gain * (L_ref - L) (per unit mass).
         com_follows_feet: the centre-of-mass target moves by this fraction of the mean offset of
@@ -111,6 +114,7 @@ class BalanceConfig:
     com_max_feedback: float = 1.0e9
     dcm_gain: float = 0.0
     dcm_margin_m: float = 0.01
+    com_clip_cop: bool = False
     angmom_gain: float = 10.0
     w_angmom: float = 0.0
     com_follows_feet: float = 0.0

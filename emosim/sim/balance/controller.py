@@ -84,7 +84,8 @@ class BalanceController:
         self.damping_dt = model.opt.timestep * model.dof_damping if implicit else np.zeros(nv)
         c = config
         self.posture = PostureTask(c.joint_kp, c.joint_kd, c.w_joint)
-        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass, c.com_max_feedback, c.dcm_gain, c.dcm_margin_m)
+        self.com_task = ComTask(c.com_kp, c.com_kd, c.w_com, self.mass, c.com_max_feedback, c.dcm_gain, c.dcm_margin_m,
+                                c.com_clip_cop)
         self.tasks = [
             OrientationTask(HUMANOID_ROOT_BODY, c.orient_kp, c.orient_kd, c.w_orient, nv),
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),

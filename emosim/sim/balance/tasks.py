@@ -141,9 +141,9 @@ class ComTask:
     name = "com"
 
     def __init__(self, kp: float, kd: float, weight: float, mass: float, max_feedback: float = np.inf,
-                 dcm_gain: float = 0.0, dcm_margin_m: float = 0.01):
+                 dcm_gain: float = 0.0, dcm_margin_m: float = 0.01, clip_cop: bool = False):
         self.kp, self.kd, self.weight, self.mass, self.max_feedback = kp, kd, weight, mass, max_feedback
-        self.dcm_gain, self.dcm_margin_m = dcm_gain, dcm_margin_m
+        self.dcm_gain, self.dcm_margin_m, self.clip_cop = dcm_gain, dcm_margin_m, clip_cop
 
     def desired(self, ctx: StepContext) -> np.ndarray:
         s = ctx.s
@@ -155,6 +155,11 @@ class ComTask:
         acc = s["com_acc"] + feedback
         if self.dcm_gain > 0 and ctx.points.shape[0] > 0:
             acc[:2] = self.dcm_horizontal(ctx)
+        elif self.clip_cop and ctx.points.shape[0] > 0:
+            # The PD acceleration, but never one whose pendulum centre of pressure lies outside the feet.
+            w2 = max(-GRAVITY[2] + float(acc[2]), 1.0) / max(float(ctx.com[2]), 0.2)
+            p = clip_to_support(ctx.com[:2] - acc[:2] / w2, ctx.points[:, :2], self.dcm_margin_m)
+            acc[:2] = w2 * (ctx.com[:2] - p)
         return acc
 
     def dcm_horizontal(self, ctx: StepContext) -> np.ndarray:
