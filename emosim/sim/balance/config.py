@@ -39,13 +39,16 @@ class BalanceConfig:
         com_max_feedback: the centre-of-mass feedback's horizontal part is capped at this (m/s^2).
         dcm_gain: 0 (off) or the rate (1/s) at which the divergent component of motion (capture
             point) error decays: the horizontal centre-of-mass acceleration then comes from a
-            centre of pressure p_ref + (1 + dcm_gain / w) (xi - xi_ref) clipped into the support
-            (dcm_margin_m inside the hull of the contact points) instead of com_kp / com_kd
-            feedback, so it never asks for more than the feet can give
-            (ComTask.dcm_horizontal).
+            centre of pressure p_ref + (1 + dcm_gain / w) (xi - xi_ref), moved, where it is
+            outside the hull of the contact points, onto the hull and dcm_margin_m inward,
+            instead of com_kp / com_kd feedback, so it never asks for more than the feet can
+            give (ComTask.dcm_horizontal). Measured on the 28 Bandai walks: 10 complete within
+            the bounds with dcm_gain 10 (17 with it off); the global error grows (60-500 mm).
         com_clip_cop: keep the com_kp / com_kd acceleration, but where its inverted-pendulum
             centre of pressure c - a / w^2 lies outside the support, use the one clipped into it
             (dcm_margin_m inside): the PD gains where the feet can give them, no more elsewhere.
+            Measured: the centre of mass then drifts off the reference (global MPJPE 76-124 mm on
+            the Bandai walks that complete), so it is off.
         angmom_gain, w_angmom: the contact forces' moment about the centre of mass asks
             dL/dt = angmom_gain * (L_ref - L) (per unit mass).
         com_follows_feet: the centre-of-mass target moves by this fraction of the mean offset of
@@ -81,16 +84,23 @@ class BalanceConfig:
             1 + phase_max_rate, and at most phase_max_lead_s ahead of simulation time (below
             phase_min_speed_mps of reference speed it does not move ahead). Past the
             reference's end the last pose is held at rest. Rollouts are still judged
-            against the reference at simulation time.
+            against the reference at simulation time. Measured (gain 2): 15 of 28 Bandai walks
+            within the bounds (forwards proud completes, root-relative 41 mm; back angry and
+            back not-confident fall), lead up to the 0.3 s cap on the walks that fall.
         late_depth_m: a foot the schedule has down that does not touch yet (a late landing) is
-            aimed this far below its reference height, so it reaches the floor in finite time.
+            aimed this far below its reference height, so it reaches the floor in finite time
+            (a PD target on the floor is approached ever more slowly: landings 0.1-0.2 s late
+            are seen on the Bandai walks). Measured: 0.01 / 0.02 / 0.04 m give 15 / 16 / 14 of
+            28 Bandai walks within the bounds, against 17 with it off.
         sensed_landing: a swing foot whose box touches the floor (a corner within touch_m) after
             `sensed_phase` of its scheduled swing is landed at once, before the schedule says so:
             its touching corners carry force, the rest of that box's sole is pulled down, and the
             swing task lets go (the schedule's own stance flags are unchanged; a foot the
             schedule puts down that does not touch yet is still swing).
         sensed_phase: the swing phase in [0, 1] from which a touch counts as a landing (earlier,
-            a scuffing toe would plant the foot mid-swing).
+            a scuffing toe would plant the foot mid-swing). Measured on the 28 Bandai walks:
+            phase 0.6 gives 14 within the bounds, 0.85 and 0.95 give 17 (left tired completes,
+            left happy falls 3-4 frames before its end), as many as off, so it stays off.
         clearance_m: extra swing-foot height at mid-swing (half a sine over the swing), so a
             toe that the reference lifts 1 cm does not scuff.
         place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
