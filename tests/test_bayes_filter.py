@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import itertools
+import re
+
 import numpy as np
 import pytest
 import torch
 
-from emosim.errors import ConfigError, ShapeError
-from emosim.model.bayes_filter import (BayesFilter, FilterConfig, calibrate_stream, forward_step, hmm_forward, stitch,
-                                       stream_log_likelihoods, transition_matrix)
+from emosim.errors import ConfigError, DataError, ShapeError
+from emosim.model.bayes_filter import (SWITCH_DEADLINE_S, BayesFilter, FilterConfig, calibrate_stream,
+                                       fit_stream_temperature, forward_step, hmm_forward, hmm_forward_many, stitch,
+                                       stream_log_likelihoods, switch_error, transition_matrix)
 from emosim.model.bayes_studies import switch_latency
 from emosim.model.config import fast
 from emosim.model.recognize import stream_frames
@@ -117,6 +121,86 @@ def test_the_filter_follows_a_change_of_emotion_and_its_stream_temperature_is_fi
     steps = f.run(stream)
     assert steps[seam - 1].emotion == "joy" and steps[-1].emotion == "fear"
     assert len(steps) == len(stream_frames(cal, stream))
+
+
+def test_calibrate_stream_stitches_every_ordered_pair_within_each_take(model, monkeypatch):
+    import emosim.model.bayes_filter as bf
+
+    seen = {}
+
+    def fit(m, streams, config, objective):
+        seen.update(streams=streams, objective=objective)
+        return 7.0
+
+    monkeypatch.setattr(bf, "fit_filter_temperature", fit)
+    clips = [toy_clip(e, "stand", take=k, seconds=1.0, fps=30.0, view="upper") for e in EMO for k in (5, 6)]
+    assert calibrate_stream(model, clips).likelihood.stream_temperature == 7.0 and seen["objective"] == "switch"
+    pairs = set()
+    for stream, truth in seen["streams"]:
+        (ea, ta), (eb, tb) = re.findall(r"_([a-z]+)_stand_(\d+)", stream.source)
+        assert ta == tb and truth[0] == ea and truth[-1] == eb and len(truth) == len(stream_frames(model, stream))
+        pairs.add((ea, eb, ta))
+    assert len(seen["streams"]) == len(pairs) == 12  # 6 ordered pairs x 2 takes
+
+
+def test_forward_over_many_streams_is_the_forward_of_each():
+    rng = np.random.default_rng(1)
+    ll = rng.normal(0, 4, size=(3, 20, 4))
+    log_A = np.log(transition_matrix(4, 2.0, 30.0))
+    prior = np.log(np.array([0.1, 0.2, 0.3, 0.4]))
+    many = hmm_forward_many(ll, log_A, prior)
+    for s in range(3):
+        assert np.allclose(many[s], hmm_forward(ll[s], log_A, prior))
+
+
+def test_switch_error_counts_the_frames_outside_each_changes_grace_period():
+    truth = np.array([0] * 10 + [1] * 10)  # 10 fps, grace 0.3 s: frames 0-2 and 10-12 are not counted
+    late = np.array([2] * 3 + [0] * 7 + [0] * 5 + [1] * 5)  # wrong at the start (graced) and on frames 10-14
+    assert switch_error([late], [truth], 10.0, grace_s=0.3) == pytest.approx(2 / 14)  # frames 13 and 14
+    flip = truth.copy()
+    flip[17] = 2  # a one-frame flip-back long after the change
+    assert switch_error([truth, flip], [truth, truth], 10.0, grace_s=0.3) == pytest.approx(1 / 28)
+    with pytest.raises(DataError, match="grace"):
+        switch_error([truth[:2]], [truth[:2]], 10.0, grace_s=0.3)
+
+
+def _planted_streams(rng, stretch_at: int, n: int = 300, gap: float = 20.0):
+    """Every ordered pair of 3 emotions: A for n/2 frames, then B, and 9 frames at stretch_at where C predicts best."""
+    lls, ys = [], []
+    for a, b in itertools.permutations(range(3), 2):
+        c = 3 - a - b
+        y = np.array([a] * (n // 2) + [b] * (n - n // 2))
+        ll = rng.normal(-gap, 5.0, (n, 3))
+        ll[np.arange(n), y] = rng.normal(0.0, 5.0, n)
+        ll[stretch_at:stretch_at + 9, c] = rng.normal(0.0, 5.0, 9)
+        ll[stretch_at:stretch_at + 9, b] = -gap
+        lls.append(ll)
+        ys.append(y)
+    return lls, ys
+
+
+def test_the_switch_objective_keeps_the_map_through_a_short_stretch_the_nll_fit_follows():
+    # Validation and test streams hold 0.3 s where a third emotion predicts the frames better (what unseen
+    # synthetic takes do): the NLL-fitted temperature follows it, the "switch"-fitted one holds B through it
+    # and still takes up each real change well within the deadline.
+    fps = 30.0
+    rng = np.random.default_rng(0)
+    val, test = _planted_streams(rng, 220), _planted_streams(rng, 230)
+    log_A = np.log(transition_matrix(3, 1.0, fps))
+    flat = np.full(3, -np.log(3))
+    labels = {}
+    for objective in ("nll", "switch"):
+        t = fit_stream_temperature(*val, log_A, fps, objective=objective)
+        labels[objective] = hmm_forward_many(np.stack(test[0]) / t, log_A, flat).argmax(2)
+    y = np.stack(test[1])
+    stretch = slice(230, 239)
+    assert np.all(labels["switch"][:, stretch] == y[:, stretch])
+    assert np.mean(labels["nll"][:, stretch] != y[:, stretch]) > 0.3
+    assert switch_error(list(labels["switch"]), list(y), fps) == 0.0 < switch_error(list(labels["nll"]), list(y), fps)
+    settled = [np.flatnonzero(lab[150:] != t[150:]).max(initial=-1) + 1 for lab, t in zip(labels["switch"], y)]
+    assert max(settled) < SWITCH_DEADLINE_S * fps
+    with pytest.raises(ConfigError, match="objective"):
+        fit_stream_temperature(*val, log_A, fps, objective="accuracy")
 
 
 def test_bad_filter_settings_are_refused(model):

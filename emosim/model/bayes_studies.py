@@ -14,8 +14,9 @@
 * `stream_report` (part of `synthetic_study`): every ordered pair of
   emotions stitched into one stream (`stitch`: one unseen take of A, then
   one of B), run through the Bayes filter (its temperature fitted on
-  stitched validation takes) and the PB-lag `StreamingRecognizer`; how
-  long each takes to switch.
+  stitched validation takes: "switch" objective, and beside it the former
+  per-frame NLL fit, `streams_nll`) and the PB-lag `StreamingRecognizer`;
+  how long each takes to switch.
 * `prior_check`: the posterior under a prior concentrated on a wrong
   emotion against prior x likelihood renormalised by hand.
 
@@ -37,7 +38,7 @@ from emosim.constants import EMOTIONS
 from emosim.data.clip import Clip
 from emosim.errors import DataError
 from emosim.io import atomic_write_json
-from emosim.model.bayes_filter import BayesFilter, FilterConfig, calibrate_stream, stitch
+from emosim.model.bayes_filter import SWITCH_DEADLINE_S, BayesFilter, FilterConfig, calibrate_stream, stitch
 from emosim.model.calibration import calibration, distance_softmax, fit_distance_scale
 from emosim.model.config import Preset, get_preset
 from emosim.model.likelihood import PB_MODES
@@ -50,7 +51,7 @@ __all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study",
            "SWITCH_WITHIN_S"]
 
 #: The switching figure's deadline (seconds after the true change).
-SWITCH_WITHIN_S = 1.5
+SWITCH_WITHIN_S = SWITCH_DEADLINE_S
 
 
 def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) -> dict:
@@ -74,7 +75,8 @@ def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) ->
 
 
 def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterConfig = FilterConfig(),
-                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness")) -> dict:
+                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness"),
+                  pb_lag: bool = True) -> dict:
     """Every ordered pair (A, B) of `clips` (one per emotion) stitched, through both streaming readings.
 
     Per pair: switch latencies of the filter's MAP and of the PB-nearest
@@ -82,7 +84,8 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
     `SWITCH_WITHIN_S`; "reached_within": B's first frame as MAP within it),
     the fraction of frames each gets right on A after `warmup_s` and on B
     after `SWITCH_WITHIN_S`, and the filter's mean per-frame NLL of the true label. The pair `keep` also keeps its
-    per-frame trajectories (for the figure).
+    per-frame trajectories (for the figure). `pb_lag=False`: the filter only
+    (the PB-lag fields are None).
     """
     out, fps = [], model.encoder.fps
     kept = None
@@ -91,39 +94,40 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
         stream = stream.resample(fps) if abs(stream.fps - fps) > 1e-9 else stream
         seam = int(round(seam * fps / clips[a].fps))
         filt = BayesFilter(model, config).run(stream)
-        lag = StreamingRecognizer(model).run(stream)
+        lag = StreamingRecognizer(model).run(stream) if pb_lag else None
         truth = [a] * seam + [b] * (len(filt) - seam)
         post = np.stack([s.posterior for s in filt])
         y = np.array([model.emotion_names.index(t) for t in truth])
         w0, w1 = int(warmup_s * fps), seam + int(SWITCH_WITHIN_S * fps)
         row = {"first": a, "second": b, "frames": len(filt), "seam_frame": seam,
                "map": switch_latency([s.emotion for s in filt], seam, b, fps),
-               "pb_nearest": switch_latency([s.emotion for s in lag], seam, b, fps),
+               "pb_nearest": switch_latency([s.emotion for s in lag], seam, b, fps) if lag else None,
                "map_right_on_first": float(np.mean([s.emotion == a for s in filt[w0:seam]])),
                "map_right_on_second": float(np.mean([s.emotion == b for s in filt[w1:]])),
-               "pb_right_on_first": float(np.mean([s.emotion == a for s in lag[w0:seam]])),
-               "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])),
+               "pb_right_on_first": float(np.mean([s.emotion == a for s in lag[w0:seam]])) if lag else None,
+               "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])) if lag else None,
                "filter_nll_per_frame": float(-np.mean(np.log(np.maximum(post[np.arange(len(y)), y], 1e-12))))}
-        for k in ("map", "pb_nearest"):
+        for k in ("map", "pb_nearest") if lag else ("map",):
             s, r = row[k]["settled_s"], row[k]["reached_s"]
             row[k]["within"] = bool(s is not None and s <= SWITCH_WITHIN_S)  # switched and stayed
             row[k]["reached_within"] = bool(r is not None and r <= SWITCH_WITHIN_S)  # switched, maybe not for good
         out.append(row)
-        if keep == (a, b):
+        if keep == (a, b) and lag:
             kept = {"first": a, "second": b, "fps": fps, "seam_frame": seam, "posterior": post.tolist(),
                     "pb_confidence": [s.confidence for s in lag], "pb_labels": [s.emotion for s in lag]}
     settled = lambda k: [r[k]["settled_s"] for r in out if r[k]["settled_s"] is not None]  # noqa: E731
+    count = lambda k, f: int(sum(r[k][f] for r in out)) if pb_lag or k == "map" else None  # noqa: E731
+    median = lambda k: float(np.median(settled(k))) if (pb_lag or k == "map") and settled(k) else None  # noqa: E731
     return {"config": {"switch_rate_hz": config.switch_rate_hz, "window": config.window,
                        "emission_frames": config.emission_frames, "temperature": config.temperature},
+            "temperature": BayesFilter(model, config).temperature,
             "pairs": out, "n_pairs": len(out),
-            "map_within": int(sum(r["map"]["within"] for r in out)),
-            "pb_nearest_within": int(sum(r["pb_nearest"]["within"] for r in out)),
-            "map_reached_within": int(sum(r["map"]["reached_within"] for r in out)),
-            "pb_nearest_reached_within": int(sum(r["pb_nearest"]["reached_within"] for r in out)),
+            "map_within": count("map", "within"), "pb_nearest_within": count("pb_nearest", "within"),
+            "map_reached_within": count("map", "reached_within"),
+            "pb_nearest_reached_within": count("pb_nearest", "reached_within"),
             "map_right_on_second": float(np.mean([r["map_right_on_second"] for r in out])),
-            "pb_right_on_second": float(np.mean([r["pb_right_on_second"] for r in out])),
-            "map_settled_median_s": float(np.median(settled("map"))) if settled("map") else None,
-            "pb_nearest_settled_median_s": float(np.median(settled("pb_nearest"))) if settled("pb_nearest") else None,
+            "pb_right_on_second": float(np.mean([r["pb_right_on_second"] for r in out])) if pb_lag else None,
+            "map_settled_median_s": median("map"), "pb_nearest_settled_median_s": median("pb_nearest"),
             "kept": kept}
 
 
@@ -154,10 +158,13 @@ def _scores(raw: dict[str, EmotionPosterior], distances: np.ndarray, y: np.ndarr
 def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, train_takes: Sequence[int] = (0, 1),
                     validation_takes: Sequence[int] = (2, 3), test_takes: Sequence[int] = tuple(range(4, 10)),
                     subject: str = "s2", duration_s: float = 5.0, streams: bool = True,
-                    progress: bool = False) -> tuple[dict, TrainedRNNPB]:
+                    progress: bool = False, models: str | os.PathLike | None = None) -> tuple[dict, TrainedRNNPB]:
     """Eq. 1 on unseen synthetic takes; case "walk" / "stand" (Case 1, 26 joints) or "upper" (Case 2, Kinect).
 
-    `duration_s`: length of every take (a stream is two of them). Returns (report, model).
+    `duration_s`: length of every take (a stream is two of them). `models`: a
+    folder caching the trained network (`<case>_s<seed>.pt`): read when it is
+    there and was trained on the same preset, takes and subject, else trained
+    and written, so that runs comparing readings share one network. Returns (report, model).
     """
     from emosim.data.synth import synth_clip, synth_kinect_clip
 
@@ -169,8 +176,7 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
                            for e in EMOTIONS for k in takes]
     tr, va, te = clips(train_takes), clips(validation_takes), clips(test_takes)
     preset = (preset or get_preset("fast")).with_(seed=seed)
-    res = train(tr, preset, view=view, progress=progress)
-    model = res.model
+    model, train_seconds = _trained(tr, preset, view, progress, Path(models) / f"{case}_s{seed}.pt" if models else None)
     names = model.emotion_names
     yv = np.array([names.index(c.emotion) for c in va])
     yt = np.array([names.index(c.emotion) for c in te])
@@ -181,18 +187,39 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     raw_t = _posteriors(model, te)
     report = {"case": case, "seed": seed, "preset": preset.name, "train_takes": list(train_takes),
               "validation_takes": list(validation_takes), "test_takes": list(test_takes),
-              "train_seconds": res.seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
+              "train_seconds": train_seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
                                                                    for m, p in raw_v.items()},
               "test": _scores(raw_t, rec_t.distances, yt, temps, tau, rec_t.labels, names),
               "truth": [c.emotion for c in te], "pb_nearest_labels": rec_t.labels, "pb_recognised": rec_t.pb.tolist()}
     report["prior_check"] = _prior_check_at(raw_t["centroid"], temps["centroid"], report["truth"])
     model.likelihood = model.likelihood.replace(temperature=temps["centroid"], n_validation=len(va))
     if streams:
+        by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
+        # the former fit (per-frame NLL on the first validation take's streams), beside the default on the same network
+        nll = calibrate_stream(model, [c for c in va if c.take == validation_takes[0]], objective="nll")
+        report["streams_nll"] = stream_report(nll, by_emotion, pb_lag=False)
         model = calibrate_stream(model, va)  # stitched validation takes; the report's streams are test takes
         report["stream_temperature"] = model.likelihood.stream_temperature
-        by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
         report["streams"] = stream_report(model, by_emotion)
     return report, model
+
+
+def _trained(clips: Sequence[Clip], preset: Preset, view: str, progress: bool,
+             cache: Path | None) -> tuple[TrainedRNNPB, float | None]:
+    """train(), or the cached network at `cache` when it was trained on the same preset and clips; (model, seconds or None)."""
+    from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+
+    key = [[c.emotion, int(c.take), str(c.subject)] for c in clips]
+    if cache is not None and cache.is_file():
+        model, _ = load_checkpoint(cache)
+        same = (model.preset.to_dict() == preset.to_dict()
+                and [[e, int(t), str(s)] for e, t, s in zip(model.emotions, model.takes, model.subjects)] == key)
+        if same:
+            return model, None
+    res = train(clips, preset, view=view, progress=progress)
+    if cache is not None:
+        save_checkpoint(cache, res.model)
+    return res.model, res.seconds
 
 
 def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | None = None,
@@ -405,6 +432,8 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--cases", default="walk,stand,upper", help="synthetic: walk, stand (Case 1), upper (Case 2)")
     ap.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
     ap.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
+    ap.add_argument("--models", type=Path, default=None,
+                    help="synthetic: folder caching the trained networks (read if there, else written)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
     ap.add_argument("--no-nested", action="store_true",
@@ -422,7 +451,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         for case in [c for c in args.cases.split(",") if c]:
             reports = []
             for seed in seeds:
-                rep, model = synthetic_study(case, seed, progress=True)
+                rep, model = synthetic_study(case, seed, progress=True, models=args.models)
                 atomic_write_json(out / f"synthetic_{case}_s{seed}.json", rep)
                 reports.append(rep)
                 if seed == seeds[0]:
@@ -450,8 +479,12 @@ def _main(argv: Sequence[str] | None = None) -> int:
                                                                          "map_reached_within",
                                                                          "pb_nearest_reached_within",
                                                                          "map_settled_median_s",
-                                                                         "pb_nearest_settled_median_s")}
+                                                                         "pb_nearest_settled_median_s", "temperature")}
                                          for r in reports if "streams" in r],
+                             "streams_nll": [{k: r["streams_nll"][k] for k in ("n_pairs", "map_within",
+                                                                             "map_reached_within",
+                                                                             "map_settled_median_s", "temperature")}
+                                             for r in reports if "streams_nll" in r],
                              "prior_check": [r["prior_check"] for r in reports]}
     else:
         if args.data is None:
