@@ -25,7 +25,7 @@ __all__ = ["synthetic_model", "train_cached", "clips_digest", "SYNTHETIC_TRAIN_T
 SYNTHETIC_TRAIN_TAKES: tuple[int, ...] = (0, 1)
 SYNTHETIC_VALIDATION_TAKES: tuple[int, ...] = (4, 5)
 
-_VERSION = 1  # bump when training or calibration changes what a cached file holds
+_VERSION = 2  # bump when training or calibration changes what a cached file holds (2: the "switch" stream temperature)
 _TRAIN_CACHED_VERSION = 1  # the same, for `train_cached`
 
 
