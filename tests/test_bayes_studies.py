@@ -49,3 +49,37 @@ def test_bandai_study_never_fits_on_the_held_out_content(bandai_dir):
     t = fit_temperature(np.concatenate([f["raw_log_likelihood"]["centroid"] for f in others]),
                         np.concatenate([f["y"] for f in others]))
     assert rep["cross_fitted"]["temperature"][0]["centroid"] == pytest.approx(t)
+
+
+@pytest.mark.slow
+@pytest.mark.realdata
+def test_bandai_leave_one_take_out_scores_each_take_by_a_network_without_it(bandai_dir, tmp_path):
+    from emosim.errors import ConfigError
+
+    kw = dict(preset=TINY, contents=("walk-left", "walk-right"), holdout="take", nested=False, fold_dir=tmp_path)
+    part = bandai_study(bandai_dir, max_new_folds=3, **kw)  # a protocol run in pieces: 3 folds now
+    assert part["complete"] is False and part["folds_done"] == 3 and part["folds_total"] == 10
+    rep = bandai_study(bandai_dir, **kw)  # the 3 kept folds read back, the other 7 trained
+    assert rep["complete"] and rep["n"] == 10 and len(list(tmp_path.glob("fold_take_*.json"))) == 10
+    assert [f["held_out"] for f in rep["folds"][:3]] == [f["held_out"] for f in part["folds"]]
+    for f in rep["folds"]:
+        content, emotion = f["held_out"].split(":")
+        assert len(f["files"]) == 1 and f"dataset-1_{content}_" in f["files"][0] and f["truth"] == [emotion]
+        assert len(f["raw_log_likelihood_student"]) == 1
+    assert rep["student_t"]["n"] == 10 and rep["cross_fitted"]["kept"]["n"] == 10
+    with pytest.raises(ConfigError, match="nested"):
+        bandai_study(bandai_dir, **{**kw, "nested": True})
+
+
+def test_student_t_density_is_the_textbook_one_and_heavier_tailed_than_the_gaussian():
+    from scipy import stats
+
+    from emosim.model.bayes_studies import _StudentT
+    from emosim.model.likelihood import LikelihoodModel
+
+    lik = LikelihoodModel(noise_var=np.array([0.25, 4.0]))
+    t = _StudentT(lik, dof=5.0)
+    r = np.array([[0.3, -1.0], [5.0, 12.0]])
+    want = stats.t.logpdf(r, df=5.0, scale=np.sqrt(lik.noise_var)).sum(1)
+    assert np.allclose(t.log_density(r), want)
+    assert lik.log_density(r)[1] < t.log_density(r)[1]  # a far outlier costs the Gaussian more

@@ -5,8 +5,9 @@
   temperature (and the PB-distance softmax baseline's scale) on takes 2-3,
   score unseen takes 4-9: PB-nearest accuracy beside the posterior's MAP
   accuracy, ECE, Brier and NLL, for both `pb_mode`s.
-* `bandai_study`: leave one content out over the Bandai walks (each
-  content's walk of an emotion is that emotion's one take there); the
+* `bandai_study`: leave one content out (or, `holdout="take"`, one take
+  out) over the Bandai walks (each content's walk of an emotion is that
+  emotion's one take there); the
   temperature, the baseline's scale and the `pb_mode` of each outer fold
   come from an inner leave-one-content-out over its training contents
   (nested), or from the other outer folds' held-out predictions
@@ -48,7 +49,7 @@ from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
 __all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study", "prior_check", "score_posteriors",
-           "SWITCH_WITHIN_S"]
+           "SWITCH_WITHIN_S", "HOLDOUTS"]
 
 #: The switching figure's deadline (seconds after the true change).
 SWITCH_WITHIN_S = SWITCH_DEADLINE_S
@@ -222,29 +223,78 @@ def _trained(clips: Sequence[Clip], preset: Preset, view: str, progress: bool,
     return res.model, res.seconds
 
 
+class _StudentT:
+    """Per-feature Student-t residual density (scale: the Gaussian model's std, `dof` degrees of freedom).
+
+    Duck-types `LikelihoodModel.log_density` for `emotion_posterior`: the
+    heavy-tailed alternative the Bandai study measures beside the Gaussian.
+    """
+
+    def __init__(self, lik, dof: float = 5.0):
+        from scipy.special import gammaln
+
+        self.noise_var, self.temperature, self.pb_mode, self.dof = lik.noise_var, 1.0, lik.pb_mode, float(dof)
+        nu = self.dof
+        per_feature = gammaln((nu + 1) / 2) - gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
+        self._const = float(per_feature * lik.noise_var.size - 0.5 * np.log(lik.noise_var).sum())
+
+    def log_density(self, residuals: np.ndarray) -> np.ndarray:
+        z2 = np.asarray(residuals, dtype=np.float64) ** 2 / self.noise_var
+        return self._const - 0.5 * (self.dof + 1) * np.log1p(z2 / self.dof).sum(-1)
+
+
+#: How `bandai_study` holds takes out: a whole content (walking direction) or one take.
+HOLDOUTS = ("content", "take")
+
+
 def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | None = None,
                  contents: Sequence[str] | None = None, mirror: bool = False, nested: bool = True,
-                 progress: bool = False) -> dict:
-    """Leave-one-content-out Eq. 1 on the Bandai walks, the temperatures fitted two ways (see below).
+                 progress: bool = False, holdout: str = "content", fold_dir: str | os.PathLike | None = None,
+                 max_new_folds: int | None = None, student_dof: float | None = 5.0) -> dict:
+    """Eq. 1 on the Bandai walks, each take scored by a network that never saw it; temperatures fitted two ways.
 
-    * nested (`nested=True`; the report's "nested"): each outer fold's
+    A take is one file, dataset-1_{content}_{style}_{id}.bvh; the walks hold
+    one take (id 001) per content (walk, walk-back, walk-left, walk-right)
+    and style, so 20 of the five emotions' styles.
+
+    * `holdout="content"`: leave one content out (4 folds of 5 takes):
+      each held-out take's walking direction is unseen.
+    * `holdout="take"`: leave one take out (20 folds of 1 take): the other
+      19 takes, the held-out take's other emotions in the same direction
+      among them, train each fold's network.
+
+    Temperatures:
+
+    * nested (`nested=True`, content only; the report's "nested"): each outer fold's
       temperature, baseline scale and pb_mode come from an inner
       leave-one-content-out over its own training contents. Strict, but the
       inner networks learn from one content fewer than the outer one, so
       their temperature does not fit it.
     * cross-fitted (always; "cross_fitted"): fold h's temperature, scale and
       pb_mode come from the held-out predictions of the other folds'
-      networks, which learn from as many contents as fold h's. No test take
+      networks, which learn from as many takes as fold h's. No test take
       of fold h is scored to fit them, but those networks did learn from it.
 
     `mirror`: every network also learns the left-right mirror image of each
     of its training walks (`Clip.mirrored`, same emotion and PB): with one
     take per content, a held-out walk-left then has a mirrored walk-right
-    beside it in training.
+    beside it in training. `fold_dir`: each fold's result is kept there as
+    JSON and read back by a later call with the same settings;
+    `max_new_folds`: train at most that many folds in this call (the report
+    then covers the folds done so far, `complete` False), so a long
+    protocol can run in pieces. `student_dof`: also score each held-out
+    take under a per-feature Student-t residual density (`_StudentT`) at the
+    centroids ("student_t" in the report; None: not).
     """
     from emosim.data.bandai import load_bandai
+    from emosim.errors import ConfigError
     from emosim.model.case_studies import BANDAI_WALKS
 
+    if holdout not in HOLDOUTS:
+        raise ConfigError(f"holdout={holdout!r}: expected one of {', '.join(HOLDOUTS)}")
+    if holdout == "take" and nested:
+        raise ConfigError("holdout='take' with nested=True: the inner folds would train 19 networks per fold; "
+                          "use nested=False (cross-fitted temperatures)")
     contents = list(contents or BANDAI_WALKS)
     folder = Path(data_dir)
     clips: dict[tuple[str, str], Clip] = {}
@@ -257,31 +307,70 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
         raise DataError(f"{folder}: no Bandai walk files dataset-1_{{{','.join(contents)}}}_*.bvh")
     preset = (preset or get_preset("fast")).with_(seed=seed)
 
-    def fit(held: set[str]) -> TrainedRNNPB:
-        tr = [c for (k, _), c in clips.items() if k not in held]
+    def fit(held: set) -> TrainedRNNPB:
+        tr = [c for key, c in clips.items() if key[0] not in held and key not in held]
         return train(tr + ([c.mirrored() for c in tr] if mirror else []), preset, progress=progress).model
 
-    folds = []
-    for held in contents:
-        te = [c for (k, _), c in clips.items() if k == held]
-        model = fit({held})
+    plan = ([(held, {held}) for held in contents] if holdout == "content"
+            else [(f"{k}:{e}", {(k, e)}) for k, e in clips])
+    settings = {"seed": seed, "mirror": mirror, "holdout": holdout, "preset": preset.to_dict(),
+                "student_dof": student_dof, "nested": nested}
+    folds, new = [], 0
+    for tag, held in plan:
+        cache = Path(fold_dir) / f"fold_{holdout}_{tag.replace(':', '_')}_s{seed}{'_mirror' if mirror else ''}.json" \
+            if fold_dir else None
+        if cache is not None and cache.is_file():
+            import json
+
+            kept = json.loads(cache.read_text())
+            if kept.get("settings") == json.loads(json.dumps(settings)):
+                folds.append(kept["fold"])
+                continue
+        if max_new_folds is not None and new >= max_new_folds:
+            continue
+        te = [c for key, c in clips.items() if key[0] in held or key in held]
+        model = fit(held)
+        new += 1
         names = model.emotion_names
         rec = recognize(model, te)
         raw_t = _posteriors(model, te)
-        fold = {"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
+        fold = {"held_out": tag, "files": [c.source for c in te], "truth": [c.emotion for c in te],
                 "pb_nearest_labels": rec.labels, "y": [names.index(c.emotion) for c in te],
                 "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
                 "distances": rec.distances.tolist()}
+        if student_dof is not None:
+            st = emotion_posterior(model, te, pb_mode="centroid", likelihood=_StudentT(model.likelihood, student_dof))
+            fold["raw_log_likelihood_student"] = st.raw_log_likelihood.tolist()
         if nested:
-            fold["nested"] = _inner_fit(fit, clips, contents, held)
+            fold["nested"] = _inner_fit(fit, clips, contents, held.copy().pop())
             t = fold["nested"]
             fold["nested"]["test"] = _scores(raw_t, rec.distances, np.array(fold["y"]), t["temperature"], t["tau"],
                                              rec.labels, names)
+        if cache is not None:
+            atomic_write_json(cache, {"settings": settings, "fold": fold})
         folds.append(fold)
-    return {"seed": seed, "mirror": mirror, "n": int(sum(len(f["y"]) for f in folds)),
+    if len(folds) < 2:
+        return {"seed": seed, "mirror": mirror, "holdout": holdout, "complete": False, "folds_done": len(folds),
+                "folds_total": len(plan), "folds": folds}
+    return {"seed": seed, "mirror": mirror, "holdout": holdout, "complete": len(folds) == len(plan),
+            "folds_done": len(folds), "folds_total": len(plan), "n": int(sum(len(f["y"]) for f in folds)),
             "pb_nearest_accuracy": float(np.mean([l == t for f in folds
                                                   for l, t in zip(f["pb_nearest_labels"], f["truth"])])),
-            "nested": _pool_nested(folds) if nested else None, "cross_fitted": _cross_fit(folds), "folds": folds}
+            "nested": _pool_nested(folds) if nested else None, "cross_fitted": _cross_fit(folds),
+            "student_t": _cross_fit_student(folds, student_dof) if student_dof is not None else None, "folds": folds}
+
+
+def _cross_fit_student(folds: list[dict], dof: float) -> dict:
+    """The Student-t centroid scores, each fold's temperature fitted on the other folds' held-out takes."""
+    posts = []
+    for h, f in enumerate(folds):
+        others = [g for k, g in enumerate(folds) if k != h]
+        t = fit_temperature(np.concatenate([g["raw_log_likelihood_student"] for g in others]),
+                            np.concatenate([g["y"] for g in others]))
+        posts.append(bayes(np.asarray(f["raw_log_likelihood_student"]) / t, np.zeros(len(EMOTIONS))))
+    y = np.concatenate([f["y"] for f in folds])
+    p = np.concatenate(posts)
+    return {"dof": dof, **score_posteriors(p, y), "labels": [EMOTIONS[i] for i in p.argmax(1)]}
 
 
 def _inner_fit(fit, clips: dict, contents: Sequence[str], held: str) -> dict:
@@ -438,6 +527,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
     ap.add_argument("--no-nested", action="store_true",
                     help="bandai: skip the inner folds (4 networks a seed instead of 16); cross-fitted figures only")
+    ap.add_argument("--holdout", choices=HOLDOUTS, default="content",
+                    help="bandai: leave one content (walking direction) out, or one take (20 folds; no inner folds)")
+    ap.add_argument("--max-new-folds", type=int, default=None,
+                    help="bandai: train at most this many folds in this call; folds are kept in --out and reused")
     args = ap.parse_args(argv)
     import torch
 
@@ -490,10 +583,18 @@ def _main(argv: Sequence[str] | None = None) -> int:
         if args.data is None:
             ap.error("bandai needs --data (the folder of dataset-1_*.bvh files)")
         for seed in seeds:
-            rep = bandai_study(args.data, seed, mirror=args.mirror, nested=not args.no_nested, progress=True)
-            tag = f"{'mirror_' if args.mirror else ''}s{seed}"
+            rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True, holdout=args.holdout,
+                               nested=not args.no_nested and args.holdout == "content", fold_dir=out / "folds",
+                               max_new_folds=args.max_new_folds)
+            tag = f"{'take_' if args.holdout == 'take' else ''}{'mirror_' if args.mirror else ''}s{seed}"
             atomic_write_json(out / f"bandai_{tag}.json", rep)
-            row = {"n": rep["n"], "pb_nearest_accuracy": rep["pb_nearest_accuracy"]}
+            if "n" not in rep:  # fewer than two folds done yet
+                summary[f"seed_{seed}"] = {k: rep[k] for k in ("folds_done", "folds_total")}
+                continue
+            row = {"n": rep["n"], "pb_nearest_accuracy": rep["pb_nearest_accuracy"], "complete": rep["complete"],
+                   "folds_done": rep["folds_done"], "folds_total": rep["folds_total"]}
+            if rep["student_t"] is not None:
+                row["student_t"] = {m: rep["student_t"][m] for m in ("dof", "accuracy", "ece", "brier", "nll")}
             for how in ("nested", "cross_fitted"):
                 if rep[how] is None:
                     continue
@@ -503,9 +604,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
             summary[f"seed_{seed}"] = row
             best = rep["nested"] or rep["cross_fitted"]
             plot_reliability(best["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
-                             title=f"Bandai walks, leave one content out, seed {seed}",
+                             title=f"Bandai walks, leave one {args.holdout} out, seed {seed}",
                              baseline=best["baseline_distance_softmax"]["bins"])
-    name = args.study + ("_mirror" if args.study == "bandai" and args.mirror else "")
+    name = args.study + ("_take" if args.study == "bandai" and args.holdout == "take" else "") + (
+        "_mirror" if args.study == "bandai" and args.mirror else "")
     atomic_write_json(out / f"{name}.json", summary)
     print(json.dumps(summary, indent=2))
     return 0
