@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -329,7 +330,9 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
         if max_new_folds is not None and new >= max_new_folds:
             continue
         te = [c for key, c in clips.items() if key[0] in held or key in held]
+        t0 = time.perf_counter()
         model = fit(held)
+        seconds = time.perf_counter() - t0
         new += 1
         names = model.emotion_names
         rec = recognize(model, te)
@@ -337,7 +340,7 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
         fold = {"held_out": tag, "files": [c.source for c in te], "truth": [c.emotion for c in te],
                 "pb_nearest_labels": rec.labels, "y": [names.index(c.emotion) for c in te],
                 "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
-                "distances": rec.distances.tolist()}
+                "distances": rec.distances.tolist(), "train_seconds": seconds}
         if student_dof is not None:
             st = emotion_posterior(model, te, pb_mode="centroid", likelihood=_StudentT(model.likelihood, student_dof))
             fold["raw_log_likelihood_student"] = st.raw_log_likelihood.tolist()
