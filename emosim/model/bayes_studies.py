@@ -5,8 +5,9 @@
   temperature (and the PB-distance softmax baseline's scale) on takes 2-3,
   score unseen takes 4-9: PB-nearest accuracy beside the posterior's MAP
   accuracy, ECE, Brier and NLL, for both `pb_mode`s.
-* `bandai_study`: leave one content out over the Bandai walks (each
-  content's walk of an emotion is that emotion's one take there); the
+* `bandai_study`: leave one content out (or, `holdout="take"`, one take
+  out) over the Bandai walks (each content's walk of an emotion is that
+  emotion's one take there); the
   temperature, the baseline's scale and the `pb_mode` of each outer fold
   come from an inner leave-one-content-out over its training contents
   (nested), or from the other outer folds' held-out predictions
@@ -14,8 +15,9 @@
 * `stream_report` (part of `synthetic_study`): every ordered pair of
   emotions stitched into one stream (`stitch`: one unseen take of A, then
   one of B), run through the Bayes filter (its temperature fitted on
-  stitched validation takes) and the PB-lag `StreamingRecognizer`; how
-  long each takes to switch.
+  stitched validation takes: "switch" objective, and beside it the former
+  per-frame NLL fit, `streams_nll`) and the PB-lag `StreamingRecognizer`;
+  how long each takes to switch.
 * `prior_check`: the posterior under a prior concentrated on a wrong
   emotion against prior x likelihood renormalised by hand.
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import os
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -37,7 +40,7 @@ from emosim.constants import EMOTIONS
 from emosim.data.clip import Clip
 from emosim.errors import DataError
 from emosim.io import atomic_write_json
-from emosim.model.bayes_filter import BayesFilter, FilterConfig, calibrate_stream, stitch
+from emosim.model.bayes_filter import SWITCH_DEADLINE_S, BayesFilter, FilterConfig, calibrate_stream, stitch
 from emosim.model.calibration import calibration, distance_softmax, fit_distance_scale
 from emosim.model.config import Preset, get_preset
 from emosim.model.likelihood import PB_MODES
@@ -47,10 +50,10 @@ from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
 __all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study", "prior_check", "score_posteriors",
-           "SWITCH_WITHIN_S"]
+           "SWITCH_WITHIN_S", "HOLDOUTS"]
 
 #: The switching figure's deadline (seconds after the true change).
-SWITCH_WITHIN_S = 1.5
+SWITCH_WITHIN_S = SWITCH_DEADLINE_S
 
 
 def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) -> dict:
@@ -74,7 +77,8 @@ def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) ->
 
 
 def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterConfig = FilterConfig(),
-                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness")) -> dict:
+                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness"),
+                  pb_lag: bool = True) -> dict:
     """Every ordered pair (A, B) of `clips` (one per emotion) stitched, through both streaming readings.
 
     Per pair: switch latencies of the filter's MAP and of the PB-nearest
@@ -82,7 +86,8 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
     `SWITCH_WITHIN_S`; "reached_within": B's first frame as MAP within it),
     the fraction of frames each gets right on A after `warmup_s` and on B
     after `SWITCH_WITHIN_S`, and the filter's mean per-frame NLL of the true label. The pair `keep` also keeps its
-    per-frame trajectories (for the figure).
+    per-frame trajectories (for the figure). `pb_lag=False`: the filter only
+    (the PB-lag fields are None).
     """
     out, fps = [], model.encoder.fps
     kept = None
@@ -91,39 +96,40 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
         stream = stream.resample(fps) if abs(stream.fps - fps) > 1e-9 else stream
         seam = int(round(seam * fps / clips[a].fps))
         filt = BayesFilter(model, config).run(stream)
-        lag = StreamingRecognizer(model).run(stream)
+        lag = StreamingRecognizer(model).run(stream) if pb_lag else None
         truth = [a] * seam + [b] * (len(filt) - seam)
         post = np.stack([s.posterior for s in filt])
         y = np.array([model.emotion_names.index(t) for t in truth])
         w0, w1 = int(warmup_s * fps), seam + int(SWITCH_WITHIN_S * fps)
         row = {"first": a, "second": b, "frames": len(filt), "seam_frame": seam,
                "map": switch_latency([s.emotion for s in filt], seam, b, fps),
-               "pb_nearest": switch_latency([s.emotion for s in lag], seam, b, fps),
+               "pb_nearest": switch_latency([s.emotion for s in lag], seam, b, fps) if lag else None,
                "map_right_on_first": float(np.mean([s.emotion == a for s in filt[w0:seam]])),
                "map_right_on_second": float(np.mean([s.emotion == b for s in filt[w1:]])),
-               "pb_right_on_first": float(np.mean([s.emotion == a for s in lag[w0:seam]])),
-               "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])),
+               "pb_right_on_first": float(np.mean([s.emotion == a for s in lag[w0:seam]])) if lag else None,
+               "pb_right_on_second": float(np.mean([s.emotion == b for s in lag[w1:]])) if lag else None,
                "filter_nll_per_frame": float(-np.mean(np.log(np.maximum(post[np.arange(len(y)), y], 1e-12))))}
-        for k in ("map", "pb_nearest"):
+        for k in ("map", "pb_nearest") if lag else ("map",):
             s, r = row[k]["settled_s"], row[k]["reached_s"]
             row[k]["within"] = bool(s is not None and s <= SWITCH_WITHIN_S)  # switched and stayed
             row[k]["reached_within"] = bool(r is not None and r <= SWITCH_WITHIN_S)  # switched, maybe not for good
         out.append(row)
-        if keep == (a, b):
+        if keep == (a, b) and lag:
             kept = {"first": a, "second": b, "fps": fps, "seam_frame": seam, "posterior": post.tolist(),
                     "pb_confidence": [s.confidence for s in lag], "pb_labels": [s.emotion for s in lag]}
     settled = lambda k: [r[k]["settled_s"] for r in out if r[k]["settled_s"] is not None]  # noqa: E731
+    count = lambda k, f: int(sum(r[k][f] for r in out)) if pb_lag or k == "map" else None  # noqa: E731
+    median = lambda k: float(np.median(settled(k))) if (pb_lag or k == "map") and settled(k) else None  # noqa: E731
     return {"config": {"switch_rate_hz": config.switch_rate_hz, "window": config.window,
                        "emission_frames": config.emission_frames, "temperature": config.temperature},
+            "temperature": BayesFilter(model, config).temperature,
             "pairs": out, "n_pairs": len(out),
-            "map_within": int(sum(r["map"]["within"] for r in out)),
-            "pb_nearest_within": int(sum(r["pb_nearest"]["within"] for r in out)),
-            "map_reached_within": int(sum(r["map"]["reached_within"] for r in out)),
-            "pb_nearest_reached_within": int(sum(r["pb_nearest"]["reached_within"] for r in out)),
+            "map_within": count("map", "within"), "pb_nearest_within": count("pb_nearest", "within"),
+            "map_reached_within": count("map", "reached_within"),
+            "pb_nearest_reached_within": count("pb_nearest", "reached_within"),
             "map_right_on_second": float(np.mean([r["map_right_on_second"] for r in out])),
-            "pb_right_on_second": float(np.mean([r["pb_right_on_second"] for r in out])),
-            "map_settled_median_s": float(np.median(settled("map"))) if settled("map") else None,
-            "pb_nearest_settled_median_s": float(np.median(settled("pb_nearest"))) if settled("pb_nearest") else None,
+            "pb_right_on_second": float(np.mean([r["pb_right_on_second"] for r in out])) if pb_lag else None,
+            "map_settled_median_s": median("map"), "pb_nearest_settled_median_s": median("pb_nearest"),
             "kept": kept}
 
 
@@ -154,10 +160,13 @@ def _scores(raw: dict[str, EmotionPosterior], distances: np.ndarray, y: np.ndarr
 def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, train_takes: Sequence[int] = (0, 1),
                     validation_takes: Sequence[int] = (2, 3), test_takes: Sequence[int] = tuple(range(4, 10)),
                     subject: str = "s2", duration_s: float = 5.0, streams: bool = True,
-                    progress: bool = False) -> tuple[dict, TrainedRNNPB]:
+                    progress: bool = False, models: str | os.PathLike | None = None) -> tuple[dict, TrainedRNNPB]:
     """Eq. 1 on unseen synthetic takes; case "walk" / "stand" (Case 1, 26 joints) or "upper" (Case 2, Kinect).
 
-    `duration_s`: length of every take (a stream is two of them). Returns (report, model).
+    `duration_s`: length of every take (a stream is two of them). `models`: a
+    folder caching the trained network (`<case>_s<seed>.pt`): read when it is
+    there and was trained on the same preset, takes and subject, else trained
+    and written, so that runs comparing readings share one network. Returns (report, model).
     """
     from emosim.data.synth import synth_clip, synth_kinect_clip
 
@@ -169,8 +178,7 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
                            for e in EMOTIONS for k in takes]
     tr, va, te = clips(train_takes), clips(validation_takes), clips(test_takes)
     preset = (preset or get_preset("fast")).with_(seed=seed)
-    res = train(tr, preset, view=view, progress=progress)
-    model = res.model
+    model, train_seconds = _trained(tr, preset, view, progress, Path(models) / f"{case}_s{seed}.pt" if models else None)
     names = model.emotion_names
     yv = np.array([names.index(c.emotion) for c in va])
     yt = np.array([names.index(c.emotion) for c in te])
@@ -181,43 +189,113 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     raw_t = _posteriors(model, te)
     report = {"case": case, "seed": seed, "preset": preset.name, "train_takes": list(train_takes),
               "validation_takes": list(validation_takes), "test_takes": list(test_takes),
-              "train_seconds": res.seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
+              "train_seconds": train_seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
                                                                    for m, p in raw_v.items()},
               "test": _scores(raw_t, rec_t.distances, yt, temps, tau, rec_t.labels, names),
               "truth": [c.emotion for c in te], "pb_nearest_labels": rec_t.labels, "pb_recognised": rec_t.pb.tolist()}
     report["prior_check"] = _prior_check_at(raw_t["centroid"], temps["centroid"], report["truth"])
     model.likelihood = model.likelihood.replace(temperature=temps["centroid"], n_validation=len(va))
     if streams:
+        by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
+        # the former fit (per-frame NLL on the first validation take's streams), beside the default on the same network
+        nll = calibrate_stream(model, [c for c in va if c.take == validation_takes[0]], objective="nll")
+        report["streams_nll"] = stream_report(nll, by_emotion, pb_lag=False)
         model = calibrate_stream(model, va)  # stitched validation takes; the report's streams are test takes
         report["stream_temperature"] = model.likelihood.stream_temperature
-        by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
         report["streams"] = stream_report(model, by_emotion)
     return report, model
 
 
+def _trained(clips: Sequence[Clip], preset: Preset, view: str, progress: bool,
+             cache: Path | None) -> tuple[TrainedRNNPB, float | None]:
+    """train(), or the cached network at `cache` when it was trained on the same preset and clips; (model, seconds or None)."""
+    from emosim.model.checkpoint import load_checkpoint, save_checkpoint
+
+    key = [[c.emotion, int(c.take), str(c.subject)] for c in clips]
+    if cache is not None and cache.is_file():
+        model, _ = load_checkpoint(cache)
+        same = (model.preset.to_dict() == preset.to_dict()
+                and [[e, int(t), str(s)] for e, t, s in zip(model.emotions, model.takes, model.subjects)] == key)
+        if same:
+            return model, None
+    res = train(clips, preset, view=view, progress=progress)
+    if cache is not None:
+        save_checkpoint(cache, res.model)
+    return res.model, res.seconds
+
+
+class _StudentT:
+    """Per-feature Student-t residual density (scale: the Gaussian model's std, `dof` degrees of freedom).
+
+    Duck-types `LikelihoodModel.log_density` for `emotion_posterior`: the
+    heavy-tailed alternative the Bandai study measures beside the Gaussian.
+    """
+
+    def __init__(self, lik, dof: float = 5.0):
+        from scipy.special import gammaln
+
+        self.noise_var, self.temperature, self.pb_mode, self.dof = lik.noise_var, 1.0, lik.pb_mode, float(dof)
+        nu = self.dof
+        per_feature = gammaln((nu + 1) / 2) - gammaln(nu / 2) - 0.5 * np.log(nu * np.pi)
+        self._const = float(per_feature * lik.noise_var.size - 0.5 * np.log(lik.noise_var).sum())
+
+    def log_density(self, residuals: np.ndarray) -> np.ndarray:
+        z2 = np.asarray(residuals, dtype=np.float64) ** 2 / self.noise_var
+        return self._const - 0.5 * (self.dof + 1) * np.log1p(z2 / self.dof).sum(-1)
+
+
+#: How `bandai_study` holds takes out: a whole content (walking direction) or one take.
+HOLDOUTS = ("content", "take")
+
+
 def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | None = None,
                  contents: Sequence[str] | None = None, mirror: bool = False, nested: bool = True,
-                 progress: bool = False) -> dict:
-    """Leave-one-content-out Eq. 1 on the Bandai walks, the temperatures fitted two ways (see below).
+                 progress: bool = False, holdout: str = "content", fold_dir: str | os.PathLike | None = None,
+                 max_new_folds: int | None = None, student_dof: float | None = 5.0) -> dict:
+    """Eq. 1 on the Bandai walks, each take scored by a network that never saw it; temperatures fitted two ways.
 
-    * nested (`nested=True`; the report's "nested"): each outer fold's
+    A take is one file, dataset-1_{content}_{style}_{id}.bvh; the walks hold
+    one take (id 001) per content (walk, walk-back, walk-left, walk-right)
+    and style, so 20 of the five emotions' styles.
+
+    * `holdout="content"`: leave one content out (4 folds of 5 takes):
+      each held-out take's walking direction is unseen.
+    * `holdout="take"`: leave one take out (20 folds of 1 take): the other
+      19 takes, the held-out take's other emotions in the same direction
+      among them, train each fold's network.
+
+    Temperatures:
+
+    * nested (`nested=True`, content only; the report's "nested"): each outer fold's
       temperature, baseline scale and pb_mode come from an inner
       leave-one-content-out over its own training contents. Strict, but the
       inner networks learn from one content fewer than the outer one, so
       their temperature does not fit it.
     * cross-fitted (always; "cross_fitted"): fold h's temperature, scale and
       pb_mode come from the held-out predictions of the other folds'
-      networks, which learn from as many contents as fold h's. No test take
+      networks, which learn from as many takes as fold h's. No test take
       of fold h is scored to fit them, but those networks did learn from it.
 
     `mirror`: every network also learns the left-right mirror image of each
     of its training walks (`Clip.mirrored`, same emotion and PB): with one
     take per content, a held-out walk-left then has a mirrored walk-right
-    beside it in training.
+    beside it in training. `fold_dir`: each fold's result is kept there as
+    JSON and read back by a later call with the same settings;
+    `max_new_folds`: train at most that many folds in this call (the report
+    then covers the folds done so far, `complete` False), so a long
+    protocol can run in pieces. `student_dof`: also score each held-out
+    take under a per-feature Student-t residual density (`_StudentT`) at the
+    centroids ("student_t" in the report; None: not).
     """
     from emosim.data.bandai import load_bandai
+    from emosim.errors import ConfigError
     from emosim.model.case_studies import BANDAI_WALKS
 
+    if holdout not in HOLDOUTS:
+        raise ConfigError(f"holdout={holdout!r}: expected one of {', '.join(HOLDOUTS)}")
+    if holdout == "take" and nested:
+        raise ConfigError("holdout='take' with nested=True: the inner folds would train 19 networks per fold; "
+                          "use nested=False (cross-fitted temperatures)")
     contents = list(contents or BANDAI_WALKS)
     folder = Path(data_dir)
     clips: dict[tuple[str, str], Clip] = {}
@@ -230,31 +308,72 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
         raise DataError(f"{folder}: no Bandai walk files dataset-1_{{{','.join(contents)}}}_*.bvh")
     preset = (preset or get_preset("fast")).with_(seed=seed)
 
-    def fit(held: set[str]) -> TrainedRNNPB:
-        tr = [c for (k, _), c in clips.items() if k not in held]
+    def fit(held: set) -> TrainedRNNPB:
+        tr = [c for key, c in clips.items() if key[0] not in held and key not in held]
         return train(tr + ([c.mirrored() for c in tr] if mirror else []), preset, progress=progress).model
 
-    folds = []
-    for held in contents:
-        te = [c for (k, _), c in clips.items() if k == held]
-        model = fit({held})
+    plan = ([(held, {held}) for held in contents] if holdout == "content"
+            else [(f"{k}:{e}", {(k, e)}) for k, e in clips])
+    settings = {"seed": seed, "mirror": mirror, "holdout": holdout, "preset": preset.to_dict(),
+                "student_dof": student_dof, "nested": nested}
+    folds, new = [], 0
+    for tag, held in plan:
+        cache = Path(fold_dir) / f"fold_{holdout}_{tag.replace(':', '_')}_s{seed}{'_mirror' if mirror else ''}.json" \
+            if fold_dir else None
+        if cache is not None and cache.is_file():
+            import json
+
+            kept = json.loads(cache.read_text())
+            if kept.get("settings") == json.loads(json.dumps(settings)):
+                folds.append(kept["fold"])
+                continue
+        if max_new_folds is not None and new >= max_new_folds:
+            continue
+        te = [c for key, c in clips.items() if key[0] in held or key in held]
+        t0 = time.perf_counter()
+        model = fit(held)
+        seconds = time.perf_counter() - t0
+        new += 1
         names = model.emotion_names
         rec = recognize(model, te)
         raw_t = _posteriors(model, te)
-        fold = {"held_out": held, "files": [c.source for c in te], "truth": [c.emotion for c in te],
+        fold = {"held_out": tag, "files": [c.source for c in te], "truth": [c.emotion for c in te],
                 "pb_nearest_labels": rec.labels, "y": [names.index(c.emotion) for c in te],
                 "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
-                "distances": rec.distances.tolist()}
+                "distances": rec.distances.tolist(), "train_seconds": seconds}
+        if student_dof is not None:
+            st = emotion_posterior(model, te, pb_mode="centroid", likelihood=_StudentT(model.likelihood, student_dof))
+            fold["raw_log_likelihood_student"] = st.raw_log_likelihood.tolist()
         if nested:
-            fold["nested"] = _inner_fit(fit, clips, contents, held)
+            fold["nested"] = _inner_fit(fit, clips, contents, held.copy().pop())
             t = fold["nested"]
             fold["nested"]["test"] = _scores(raw_t, rec.distances, np.array(fold["y"]), t["temperature"], t["tau"],
                                              rec.labels, names)
+        if cache is not None:
+            atomic_write_json(cache, {"settings": settings, "fold": fold})
         folds.append(fold)
-    return {"seed": seed, "mirror": mirror, "n": int(sum(len(f["y"]) for f in folds)),
+    if len(folds) < 2:
+        return {"seed": seed, "mirror": mirror, "holdout": holdout, "complete": False, "folds_done": len(folds),
+                "folds_total": len(plan), "folds": folds}
+    return {"seed": seed, "mirror": mirror, "holdout": holdout, "complete": len(folds) == len(plan),
+            "folds_done": len(folds), "folds_total": len(plan), "n": int(sum(len(f["y"]) for f in folds)),
             "pb_nearest_accuracy": float(np.mean([l == t for f in folds
                                                   for l, t in zip(f["pb_nearest_labels"], f["truth"])])),
-            "nested": _pool_nested(folds) if nested else None, "cross_fitted": _cross_fit(folds), "folds": folds}
+            "nested": _pool_nested(folds) if nested else None, "cross_fitted": _cross_fit(folds),
+            "student_t": _cross_fit_student(folds, student_dof) if student_dof is not None else None, "folds": folds}
+
+
+def _cross_fit_student(folds: list[dict], dof: float) -> dict:
+    """The Student-t centroid scores, each fold's temperature fitted on the other folds' held-out takes."""
+    posts = []
+    for h, f in enumerate(folds):
+        others = [g for k, g in enumerate(folds) if k != h]
+        t = fit_temperature(np.concatenate([g["raw_log_likelihood_student"] for g in others]),
+                            np.concatenate([g["y"] for g in others]))
+        posts.append(bayes(np.asarray(f["raw_log_likelihood_student"]) / t, np.zeros(len(EMOTIONS))))
+    y = np.concatenate([f["y"] for f in folds])
+    p = np.concatenate(posts)
+    return {"dof": dof, **score_posteriors(p, y), "labels": [EMOTIONS[i] for i in p.argmax(1)]}
 
 
 def _inner_fit(fit, clips: dict, contents: Sequence[str], held: str) -> dict:
@@ -405,10 +524,16 @@ def _main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--cases", default="walk,stand,upper", help="synthetic: walk, stand (Case 1), upper (Case 2)")
     ap.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
     ap.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
+    ap.add_argument("--models", type=Path, default=None,
+                    help="synthetic: folder caching the trained networks (read if there, else written)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
     ap.add_argument("--no-nested", action="store_true",
                     help="bandai: skip the inner folds (4 networks a seed instead of 16); cross-fitted figures only")
+    ap.add_argument("--holdout", choices=HOLDOUTS, default="content",
+                    help="bandai: leave one content (walking direction) out, or one take (20 folds; no inner folds)")
+    ap.add_argument("--max-new-folds", type=int, default=None,
+                    help="bandai: train at most this many folds in this call; folds are kept in --out and reused")
     args = ap.parse_args(argv)
     import torch
 
@@ -422,7 +547,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         for case in [c for c in args.cases.split(",") if c]:
             reports = []
             for seed in seeds:
-                rep, model = synthetic_study(case, seed, progress=True)
+                rep, model = synthetic_study(case, seed, progress=True, models=args.models)
                 atomic_write_json(out / f"synthetic_{case}_s{seed}.json", rep)
                 reports.append(rep)
                 if seed == seeds[0]:
@@ -450,17 +575,29 @@ def _main(argv: Sequence[str] | None = None) -> int:
                                                                          "map_reached_within",
                                                                          "pb_nearest_reached_within",
                                                                          "map_settled_median_s",
-                                                                         "pb_nearest_settled_median_s")}
+                                                                         "pb_nearest_settled_median_s", "temperature")}
                                          for r in reports if "streams" in r],
+                             "streams_nll": [{k: r["streams_nll"][k] for k in ("n_pairs", "map_within",
+                                                                             "map_reached_within",
+                                                                             "map_settled_median_s", "temperature")}
+                                             for r in reports if "streams_nll" in r],
                              "prior_check": [r["prior_check"] for r in reports]}
     else:
         if args.data is None:
             ap.error("bandai needs --data (the folder of dataset-1_*.bvh files)")
         for seed in seeds:
-            rep = bandai_study(args.data, seed, mirror=args.mirror, nested=not args.no_nested, progress=True)
-            tag = f"{'mirror_' if args.mirror else ''}s{seed}"
+            rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True, holdout=args.holdout,
+                               nested=not args.no_nested and args.holdout == "content", fold_dir=out / "folds",
+                               max_new_folds=args.max_new_folds)
+            tag = f"{'take_' if args.holdout == 'take' else ''}{'mirror_' if args.mirror else ''}s{seed}"
             atomic_write_json(out / f"bandai_{tag}.json", rep)
-            row = {"n": rep["n"], "pb_nearest_accuracy": rep["pb_nearest_accuracy"]}
+            if "n" not in rep:  # fewer than two folds done yet
+                summary[f"seed_{seed}"] = {k: rep[k] for k in ("folds_done", "folds_total")}
+                continue
+            row = {"n": rep["n"], "pb_nearest_accuracy": rep["pb_nearest_accuracy"], "complete": rep["complete"],
+                   "folds_done": rep["folds_done"], "folds_total": rep["folds_total"]}
+            if rep["student_t"] is not None:
+                row["student_t"] = {m: rep["student_t"][m] for m in ("dof", "accuracy", "ece", "brier", "nll")}
             for how in ("nested", "cross_fitted"):
                 if rep[how] is None:
                     continue
@@ -470,9 +607,10 @@ def _main(argv: Sequence[str] | None = None) -> int:
             summary[f"seed_{seed}"] = row
             best = rep["nested"] or rep["cross_fitted"]
             plot_reliability(best["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
-                             title=f"Bandai walks, leave one content out, seed {seed}",
+                             title=f"Bandai walks, leave one {args.holdout} out, seed {seed}",
                              baseline=best["baseline_distance_softmax"]["bins"])
-    name = args.study + ("_mirror" if args.study == "bandai" and args.mirror else "")
+    name = args.study + ("_take" if args.study == "bandai" and args.holdout == "take" else "") + (
+        "_mirror" if args.study == "bandai" and args.mirror else "")
     atomic_write_json(out / f"{name}.json", summary)
     print(json.dumps(summary, indent=2))
     return 0
