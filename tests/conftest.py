@@ -10,6 +10,9 @@ from pathlib import Path
 # machine). Set before torch or numpy load their thread pools; an explicit setting in the environment wins.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# No progress bars: tests read the CLI's stderr (one error line on bad input), as .ci/run has it; the
+# README's test command runs without that variable (a progress bar made 3 stderr lines of one error).
+os.environ.setdefault("EMOSIM_NO_PROGRESS", "1")
 
 import pytest  # noqa: E402
 
