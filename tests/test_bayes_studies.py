@@ -83,3 +83,16 @@ def test_student_t_density_is_the_textbook_one_and_heavier_tailed_than_the_gauss
     want = stats.t.logpdf(r, df=5.0, scale=np.sqrt(lik.noise_var)).sum(1)
     assert np.allclose(t.log_density(r), want)
     assert lik.log_density(r)[1] < t.log_density(r)[1]  # a far outlier costs the Gaussian more
+
+
+def test_the_posterior_studies_run_from_the_one_cli(tmp_path, capsys):
+    """`emosim experiment posterior`: a Bandai study without --data and a bad seed list are one-line errors."""
+    from emosim.cli.main import main
+
+    assert main(["experiment", "posterior", "bandai", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--data" in err[0]
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "posterior", "synthetic", "--out", str(tmp_path / "s"), "--seeds", "0,x"])
+    assert exc.value.code == 2 and "'0,x'" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists() and not (tmp_path / "s").exists()

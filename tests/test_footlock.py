@@ -179,7 +179,8 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
 
     from retarget import RetargetConfig
 
-    from emosim.model.contact_study import KEYS, _main, plausibility_study
+    from emosim.cli.main import main
+    from emosim.model.contact_study import KEYS, plausibility_study
 
     out = tmp_path / "plaus.json"
     rep = plausibility_study(net, points=("trained",), seconds=1.0, fps=30.0, retarget_config=RetargetConfig.fast(), out=out)
@@ -192,8 +193,7 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
         assert s["foot_skate_cm_s_mean:mean"] == pytest.approx(np.mean(skates)) and s["foot_skate_cm_s_mean:max"] == max(skates)
     with pytest.raises(ConfigError, match="points"):
         plausibility_study(net, points=("everything",))
-    with pytest.raises(SystemExit):
-        _main(["--model", str(tmp_path / "missing.pt"), "--out", str(out)])
+    assert main(["experiment", "contacts", "--model", str(tmp_path / "missing.pt"), "--out", str(out)]) == 2
 
 
 @pytest.mark.slow

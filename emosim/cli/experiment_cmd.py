@@ -1,4 +1,6 @@
-"""`emosim experiment case1 | case2 | bandai | interval-truth`: the paper's case studies (emosim.model.case_studies)."""
+"""`emosim experiment case1 | case2 | bandai | interval-truth | posterior | contacts`: the paper's case studies
+(emosim.model.case_studies), the Bayesian layer's figures (emosim.model.bayes_studies) and the plausibility of
+generated walks with the contact path on and off (emosim.model.contact_study)."""
 
 from __future__ import annotations
 
@@ -27,7 +29,7 @@ def _threads(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `experiment` and its four case studies."""
+    """Add `experiment`: the four case studies, the posterior's studies and the contact study."""
     p = sub.add_parser("experiment", help="the paper's case studies on synthetic or Bandai data (JSON, tables, figures)")
     cases = p.add_subparsers(dest="case", metavar="CASE", required=True)
     helps = {"case1": "generation: one net per behaviour, closed loop, PB midpoints, round trip, unseen takes",
@@ -54,6 +56,64 @@ def register(sub: argparse._SubParsersAction) -> None:
             c.add_argument("--test-takes", type=_takes, default=(2, 3),
                            help="comma-separated unseen takes to recognise (default 2,3)")
         c.set_defaults(func=_run)
+    _register_posterior(cases)
+    _register_contacts(cases)
+
+
+def _register_posterior(cases) -> None:
+    from emosim.cli.argtypes import int_in
+
+    text = "the Bayesian layer's figures: synthetic unseen takes and stitched streams, Bandai leave one content or take out"
+    c = cases.add_parser("posterior", help=text, description=text)
+    c.add_argument("study", choices=("synthetic", "bandai"))
+    c.add_argument("--out", required=True, type=Path, help="output folder (JSON reports, figures)")
+    c.add_argument("--cases", default="walk,stand,upper", help="synthetic: walk, stand (Case 1), upper (Case 2)")
+    c.add_argument("--seeds", default="0", type=_seeds, help="comma-separated training seeds (default 0)")
+    c.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
+    c.add_argument("--models", type=Path, default=None,
+                   help="synthetic: folder caching the trained networks (read if there, else written)")
+    c.add_argument("--threads", type=_threads, default=1, help="torch threads (default 1)")
+    c.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
+    c.add_argument("--no-nested", action="store_true",
+                   help="bandai: skip the inner folds (4 networks a seed instead of 16); cross-fitted figures only")
+    c.add_argument("--holdout", choices=("content", "take"), default="content",
+                   help="bandai: leave one content (walking direction) out, or one take (20 folds; no inner folds)")
+    c.add_argument("--max-new-folds", type=int_in(1), default=None,
+                   help="bandai: train at most this many folds in this call; folds are kept in --out and reused")
+    c.set_defaults(func=lambda args: _study("emosim.model.bayes_studies", args))
+
+
+def _register_contacts(cases) -> None:
+    from emosim.cli.argtypes import positive_float
+
+    text = "plausibility of generated walks after retargeting (skate, floating, root residual), contact path on and off"
+    c = cases.add_parser("contacts", help=text, description=text)
+    c.add_argument("--model", required=True, type=Path, help="a checkpoint (e.g. case1's walk.pt)")
+    c.add_argument("--out", required=True, type=Path, help="JSON report (rewritten after every clip)")
+    c.add_argument("--points", default="trained,midpoints", help="trained, midpoints or both (comma-separated)")
+    c.add_argument("--foot-lock", default="on,off", help="on, off or both (comma-separated)")
+    c.add_argument("--seconds", type=positive_float, default=4.0)
+    c.add_argument("--fps", type=positive_float, default=60.0, help="rate of retargeting (the demo's 60 Hz)")
+    c.add_argument("--sources", action="store_true", help="also score the synthetic source clips (walk, stand)")
+    c.add_argument("--threads", type=_threads, default=None, help="torch threads")
+    c.set_defaults(func=lambda args: _study("emosim.model.contact_study", args))
+
+
+def _seeds(text: str) -> str:
+    try:
+        seeds = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated seeds >= 0, e.g. 0,1,2")
+    return text
+
+
+def _study(module: str, args) -> int:
+    import importlib
+
+    importlib.import_module(module).run_cli(args)
+    return 0
 
 
 def _preset(args):

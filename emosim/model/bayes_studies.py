@@ -21,8 +21,8 @@
 * `prior_check`: the posterior under a prior concentrated on a wrong
   emotion against prior x likelihood renormalised by hand.
 
-`python -m emosim.model.bayes_studies synthetic|bandai --out DIR` writes
-the JSON reports and the figures.
+`emosim experiment posterior synthetic|bandai --out DIR` writes the JSON
+reports and the figures.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import numpy as np
 
 from emosim.constants import EMOTIONS
 from emosim.data.clip import Clip
-from emosim.errors import DataError
+from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json
 from emosim.model.bayes_filter import SWITCH_DEADLINE_S, BayesFilter, FilterConfig, calibrate_stream, stitch
 from emosim.model.calibration import calibration, distance_softmax, fit_distance_scale
@@ -288,7 +288,6 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
     centroids ("student_t" in the report; None: not).
     """
     from emosim.data.bandai import load_bandai
-    from emosim.errors import ConfigError
     from emosim.model.case_studies import BANDAI_WALKS
 
     if holdout not in HOLDOUTS:
@@ -513,28 +512,10 @@ def _pooled(reports: list[dict], key: str) -> dict:
     return score_posteriors(post, y)
 
 
-def _main(argv: Sequence[str] | None = None) -> int:
-    """python -m emosim.model.bayes_studies synthetic|bandai --out DIR [--cases ...] [--seeds ...] [--data DIR]."""
-    import argparse
+def run_cli(args) -> dict:
+    """`emosim experiment posterior synthetic|bandai` (emosim/cli/experiment_cmd.py): run, write, print the summary."""
     import json
 
-    ap = argparse.ArgumentParser(prog="python -m emosim.model.bayes_studies", description=__doc__.splitlines()[0])
-    ap.add_argument("study", choices=("synthetic", "bandai"))
-    ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--cases", default="walk,stand,upper", help="synthetic: walk, stand (Case 1), upper (Case 2)")
-    ap.add_argument("--seeds", default="0", help="comma-separated training seeds (default 0)")
-    ap.add_argument("--data", type=Path, default=None, help="bandai: the folder of dataset-1_*.bvh files")
-    ap.add_argument("--models", type=Path, default=None,
-                    help="synthetic: folder caching the trained networks (read if there, else written)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    ap.add_argument("--mirror", action="store_true", help="bandai: also train on each walk's left-right mirror image")
-    ap.add_argument("--no-nested", action="store_true",
-                    help="bandai: skip the inner folds (4 networks a seed instead of 16); cross-fitted figures only")
-    ap.add_argument("--holdout", choices=HOLDOUTS, default="content",
-                    help="bandai: leave one content (walking direction) out, or one take (20 folds; no inner folds)")
-    ap.add_argument("--max-new-folds", type=int, default=None,
-                    help="bandai: train at most this many folds in this call; folds are kept in --out and reused")
-    args = ap.parse_args(argv)
     import torch
 
     from emosim.plots import plot_pb_posterior, plot_posterior_stream, plot_reliability
@@ -584,7 +565,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
                              "prior_check": [r["prior_check"] for r in reports]}
     else:
         if args.data is None:
-            ap.error("bandai needs --data (the folder of dataset-1_*.bvh files)")
+            raise ConfigError("posterior bandai needs --data (the folder of dataset-1_*.bvh files)")
         for seed in seeds:
             rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True, holdout=args.holdout,
                                nested=not args.no_nested and args.holdout == "content", fold_dir=out / "folds",
@@ -613,8 +594,4 @@ def _main(argv: Sequence[str] | None = None) -> int:
         "_mirror" if args.study == "bandai" and args.mirror else "")
     atomic_write_json(out / f"{name}.json", summary)
     print(json.dumps(summary, indent=2))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(_main())
+    return summary

@@ -8,7 +8,7 @@ plausibility report (no physics tracking): foot skate, floating feet, centre
 of mass over the support polygon, inverse-dynamics root residual, penetration.
 The figures of issue 13's "Done when":
 
-    python -m emosim.model.contact_study --model out/walk.pt --out walk_plaus.json [--points trained,midpoints]
+    emosim experiment contacts --model out/walk.pt --out walk_plaus.json [--points trained,midpoints]
         [--foot-lock on,off] [--seconds 4] [--fps 60] [--sources] [--threads 1]
 
 `--sources` adds the synthetic source clip of each trained emotion (subject s2,
@@ -108,29 +108,19 @@ def plausibility_study(model: TrainedRNNPB, points: Sequence[str] = ("trained", 
     return report
 
 
-def _main(argv: Sequence[str] | None = None) -> int:
-    import argparse
+def run_cli(args) -> dict:
+    """`emosim experiment contacts` (emosim/cli/experiment_cmd.py): score, write --out, print the summaries."""
     import json
 
     from emosim.model.checkpoint import load_checkpoint
 
-    ap = argparse.ArgumentParser(prog="python -m emosim.model.contact_study", description=__doc__.splitlines()[0])
-    ap.add_argument("--model", required=True, type=Path, help="a checkpoint (e.g. case1's walk.pt)")
-    ap.add_argument("--out", required=True, type=Path, help="json report (rewritten after every clip)")
-    ap.add_argument("--points", default="trained,midpoints", help="trained, midpoints or both (comma-separated)")
-    ap.add_argument("--foot-lock", default="on,off", help="on, off or both (comma-separated)")
-    ap.add_argument("--seconds", type=float, default=4.0)
-    ap.add_argument("--fps", type=float, default=60.0, help="rate of retargeting (the demo's 60 Hz)")
-    ap.add_argument("--sources", action="store_true", help="also score the synthetic source clips (walk, stand)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads")
-    args = ap.parse_args(argv)
     locks = []
     for v in args.foot_lock.split(","):
         if v not in ("on", "off"):
-            ap.error(f"--foot-lock {args.foot_lock!r}: expected on, off or on,off")
+            raise ConfigError(f"--foot-lock {args.foot_lock!r}: expected on, off or on,off")
         locks.append(v == "on")
     if not args.model.is_file():
-        ap.error(f"--model {args.model}: no such checkpoint file")
+        raise ConfigError(f"--model {args.model}: no such checkpoint file")
     if args.threads is not None:
         import torch
 
@@ -142,8 +132,4 @@ def _main(argv: Sequence[str] | None = None) -> int:
     if "sources" in rep:
         summary["sources"] = rep["sources"]["summary"]
     print(json.dumps(summary, indent=1))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())
+    return summary
