@@ -22,6 +22,7 @@ from emosim.data.clip import Clip
 from emosim.config_check import check_choices
 from emosim.errors import ConfigError, DataError
 from emosim.io import atomic_write_json
+from emosim.sim.config import Mode
 
 __all__ = ["MirrorConfig", "run_mirror", "DEFAULT_MODE", "STATE_PBS", "MIN_UPRIGHT_S", "guess_behaviour",
            "upright_frames"]
@@ -31,6 +32,7 @@ DEFAULT_MODE = "balance"
 
 #: How a state distribution becomes the answer's PB (`MirrorConfig.state_pb`).
 StatePb = Literal["mean", "map", "sample"]
+Behaviour = Literal["stand", "walk"]
 STATE_PBS: tuple[str, ...] = typing.get_args(StatePb)
 
 #: Below this mean root speed a clip counts as standing.
@@ -66,9 +68,9 @@ class MirrorConfig:
     """
 
     policy: str = "mirror"
-    mode: str = DEFAULT_MODE
-    behaviour: str | None = None
-    response_behaviour: str | None = None
+    mode: Mode = DEFAULT_MODE
+    behaviour: Behaviour | None = None
+    response_behaviour: Behaviour | None = None
     seconds: float | None = None
     prior: str | None = None
     sim_fps: float = 60.0
@@ -80,9 +82,6 @@ class MirrorConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
-        for name in ("behaviour", "response_behaviour"):
-            if getattr(self, name) not in (None, "stand", "walk"):
-                raise ConfigError(f"{name}={getattr(self, name)!r}: expected stand or walk")
         if self.seconds is not None and not (np.isfinite(self.seconds) and 0 < self.seconds <= 60):
             raise ConfigError(f"seconds={self.seconds}: expected a length in (0, 60]")
         if not (self.sim_fps > 0 and self.video_fps > 0):

@@ -54,8 +54,13 @@ def test_only_the_frames_before_a_fall_count_as_the_simulated_answer():
 
 def test_config_and_behaviour_guess():
     assert DEFAULT_MODE == MirrorConfig().mode == "balance"
-    with pytest.raises(ConfigError, match="behaviour='run'"):
+    with pytest.raises(ConfigError, match="behaviour 'run'; expected one of stand, walk"):
         MirrorConfig(behaviour="run")
+    with pytest.raises(ConfigError, match="response_behaviour 'jog'"):
+        MirrorConfig(response_behaviour="jog")
+    with pytest.raises(ConfigError, match="mode 'fly'; expected one of kinematic, pd, assist, balance"):
+        MirrorConfig(mode="fly")
+    assert MirrorConfig(behaviour=None, mode="pd").mode == "pd"
     with pytest.raises(ConfigError, match="seconds"):
         MirrorConfig(seconds=0)
     with pytest.raises(ConfigError, match="state_pb 'median'"):
