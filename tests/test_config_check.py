@@ -71,8 +71,9 @@ def test_every_literal_field_of_every_config_refuses_an_unknown_value(cls):
     default = cls()
     fields = literal_fields(cls)
     assert fields, f"{cls.__name__} has no Literal-typed field"
-    for name, values, _ in fields:
-        assert getattr(default, name) in values, f"{cls.__name__}.{name}'s default is not one of its choices"
+    for name, values, optional in fields:
+        assert getattr(default, name) in values or (optional and getattr(default, name) is None), \
+            f"{cls.__name__}.{name}'s default is not one of its choices"
         for value in values:  # every listed value is accepted
             dataclasses.replace(default, **{name: value})
         with pytest.raises(ConfigError, match=f"'no-such-value'; expected one of {', '.join(map(str, values))}"):

@@ -22,7 +22,7 @@ EMO = ("joy", "sadness", "fear")
 def test_a_bad_physics_mode_fails_before_any_work(tmp_path, capsys):
     toy_clip("joy", "walk", seconds=1.0).save(tmp_path / "seen.npz")
     assert main(["mirror", str(tmp_path / "seen.npz"), "--out", str(tmp_path / "o"), "--mode", "fly"]) == 2
-    assert "unknown tracking mode 'fly'" in capsys.readouterr().err
+    assert "unknown mode 'fly'; expected one of kinematic, pd, assist, balance" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
