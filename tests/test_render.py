@@ -117,7 +117,7 @@ def test_render_quality_fast_drops_the_shadow_and_leaves_the_model_alone():
     width, samples = model.vis.global_.offwidth, model.vis.quality.offsamples
     full = next(render_frames(model, q, width=64, height=48)).astype(int)
     fast = next(render_frames(model, q, width=64, height=48, quality=RenderQuality.fast())).astype(int)
-    no_shadow = next(render_frames(model, q, width=64, height=48, shadows=False)).astype(int)
+    no_shadow = next(render_frames(model, q, width=64, height=48, quality=RenderQuality(shadows=False))).astype(int)
     # The body's shadow on the floor: pixels the full look darkens that the fast one leaves lit.
     assert ((fast - full).min(axis=2) > 40).sum() > 10
     assert ((no_shadow - full).min(axis=2) > 40).sum() > 10

@@ -122,9 +122,8 @@ def render_grid(
     camera: CameraConfig = CameraConfig(),
     ghost_offset_m: Sequence[float] = (0.0, -0.9, 0.0),
     show_progress: bool = True,
-    shadows: bool = True,
     map_cells: Callable[[Callable, Iterable], Iterable] = map,
-    quality: RenderQuality | None = None,
+    quality: RenderQuality = RenderQuality(),
 ) -> Path:
     """Render a grid of motions into one video; empty cells (None) stay black.
 
@@ -134,14 +133,12 @@ def render_grid(
         cell_size: (width, height) of one cell in pixels.
         out_fps: video frame rate.
         seconds: video length (default: the longest cell); shorter cells hold their last frame.
-        shadows: draw shadows and reflections (slower on a software renderer).
         map_cells: how the cells are rendered: the builtin map (one after the other) or, e.g., a
             process pool's map (`render_cell` on each job, in order).
-        quality: what each frame draws (emosim.render.RenderQuality); when given, `shadows` is not read.
+        quality: what each frame draws (emosim.render.RenderQuality).
     """
     from emosim.progress import progress
 
-    quality = RenderQuality(shadows=shadows, reflections=shadows) if quality is None else quality
     plan = plan_grid(path, rows, cell_size, out_fps, seconds, camera, ghost_offset_m, quality)
     frames = map_cells(render_cell, plan.jobs)
     if show_progress:

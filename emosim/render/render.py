@@ -222,8 +222,7 @@ def render_frames(
     ghost_offset_m: Sequence[float] = (0.0, -0.9, 0.0),
     captions: str | Sequence[str] | None = None,
     frame_indices: Sequence[int] | None = None,
-    shadows: bool = True,
-    quality: RenderQuality | None = None,
+    quality: RenderQuality = RenderQuality(),
 ) -> Iterator[np.ndarray]:
     """Yield RGB frames (height, width, 3) uint8 of `qpos` played back kinematically.
 
@@ -236,8 +235,8 @@ def render_frames(
         ghost_offset_m: where the ghost goes relative to its points; (0, 0, 0) draws it over the body.
         captions: one text for every frame, or one per frame.
         frame_indices: which rows of qpos to render (default all).
-        shadows: draw shadows and floor reflections (about 3x slower on a software renderer).
-        quality: what each frame draws (RenderQuality); when given, `shadows` is not read.
+        quality: what each frame draws (RenderQuality: shadows, reflections, multisampling, facets;
+            `RenderQuality.fast()` is several times faster on a software renderer).
     """
     import mujoco
 
@@ -256,8 +255,6 @@ def render_frames(
             raise RenderError(f"captions: got {len(captions)}; expected one per frame ({qpos.shape[0]})")
         caption_at = lambda t: captions[t]  # noqa: E731
 
-    if quality is None:
-        quality = RenderQuality(shadows=shadows, reflections=shadows)
     data = mujoco.MjData(model)
     renderer = _Frames(model, width, height, quality, max_geom=max(10000, 4 * model.ngeom + 200))
     try:
@@ -310,7 +307,7 @@ def render_video(
 ) -> Path:
     """Render `qpos` (recorded at `fps`) to an .mp4 or .gif at `out_fps` (default min(fps, 30)); atomic.
 
-    Extra keyword arguments go to `render_frames` (camera, skeleton, ghost_offset_m, captions, shadows, quality).
+    Extra keyword arguments go to `render_frames` (camera, skeleton, ghost_offset_m, captions, quality).
     Returns the written path.
     """
     from emosim.progress import progress
