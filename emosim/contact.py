@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics", "convex_hull"]
+__all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics", "convex_hull",
+           "point_in_hull"]
 
 #: A humanoid foot-box corner within 5 mm of the floor touches it.
 CONTACT_TOL_M = 0.005
@@ -139,3 +140,15 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
             upper.pop()
         upper.append(p)
     return np.array(lower[:-1] + upper[:-1])
+
+
+def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
+    """Is a 2-D point inside the convex hull of (N, 2) points (N >= 3)?"""
+    if points.shape[0] < 3:
+        return False
+    hull = convex_hull(points)
+    if len(hull) < 3:
+        return False
+    # Same side of every counter-clockwise edge.
+    edge, to_point = np.roll(hull, -1, axis=0) - hull, point[:2] - hull
+    return bool(np.all(edge[:, 0] * to_point[:, 1] - edge[:, 1] * to_point[:, 0] >= -1e-12))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from emosim.constants import JOINT_INDEX
-from emosim.contact import convex_hull, touching
+from emosim.contact import point_in_hull, touching
 
 __all__ = [
     "mpjpe_mm",
@@ -60,18 +60,6 @@ def normalised_jerk(points: np.ndarray, fps: float) -> float:
     if not keep.any():
         return 0.0
     return float(np.sqrt(0.5 * integral[keep] * duration**5 / length[keep] ** 2).mean())
-
-
-def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
-    """Is a 2-D point inside the convex hull of (N, 2) points (N >= 3)?"""
-    if points.shape[0] < 3:
-        return False
-    hull = convex_hull(points)
-    if len(hull) < 3:
-        return False
-    # Same side of every counter-clockwise edge.
-    edge, to_point = np.roll(hull, -1, axis=0) - hull, point[:2] - hull
-    return bool(np.all(edge[:, 0] * to_point[:, 1] - edge[:, 1] * to_point[:, 0] >= -1e-12))
 
 
 def com_support_fraction(com: np.ndarray, foot_corners: np.ndarray) -> float:

@@ -124,9 +124,10 @@ class BalanceController:
         """
         rot = data.geom_xmat[self.box_geoms].reshape(-1, 3, 3)
         corners = data.geom_xpos[self.box_geoms][:, None, :] + np.einsum("gij,gcj->gci", rot, self.box_corners)
-        stance, corner_down = self.ref.stance[frame].copy(), self.ref.corner_down[frame].copy()
+        stance, corner_down = self.ref.stance[frame], self.ref.corner_down[frame]
         touch = corners[..., 2] < self.config.touch_m
         if self.config.sensed_landing:
+            stance, corner_down = stance.copy(), corner_down.copy()  # the schedule itself stays as it is
             # A foot that comes down before the schedule says so lands: its touching corners carry
             # force at once and the rest of its sole is brought down (the landing rows below).
             early = self.sensed_landing(frame, touch, stance)

@@ -191,16 +191,13 @@ class ComTask:
 def clip_to_support(p: np.ndarray, points: np.ndarray, margin_m: float) -> np.ndarray:
     """(2,) the point p, or where it is outside the convex hull of `points` (N, 2), the nearest
     point of the hull moved `margin_m` toward the hull's centroid (at most to the centroid)."""
-    from emosim.contact import convex_hull
+    from emosim.contact import convex_hull, point_in_hull
 
+    if point_in_hull(p, points):
+        return np.array(p, dtype=float)
     hull = convex_hull(points)
     centre = hull.mean(axis=0)
     n = len(hull)
-    if n >= 3:
-        edges = np.roll(hull, -1, axis=0) - hull
-        cross = edges[:, 0] * (p[1] - hull[:, 1]) - edges[:, 1] * (p[0] - hull[:, 0])
-        if np.all(cross >= 0):  # inside a counter-clockwise hull
-            return np.array(p, dtype=float)
     if n == 1:
         return hull[0].astype(float)
     segments = [(hull[i], hull[(i + 1) % n]) for i in range(n if n >= 3 else 1)]
