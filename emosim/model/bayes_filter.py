@@ -117,29 +117,26 @@ def transition_matrix(n: int, switch_rate_hz: float, fps: float) -> np.ndarray:
 
 
 def forward_step(log_post: np.ndarray, log_lik: np.ndarray, log_A: np.ndarray | None) -> np.ndarray:
-    """One step of the forward recursion: log P(S_t | x_<=t) (E,).
+    """One step of the forward recursion: log P(S_t | x_<=t) (E,), or (S, E) for S streams at once.
 
     Args:
-        log_post: (E,) log P(S_{t-1} | x_<t), or the log-prior at the first frame.
-        log_lik: (E,) log P(x_t | S_t).
+        log_post: (..., E) log P(S_{t-1} | x_<t), or the log-prior at the first frame.
+        log_lik: (..., E) log P(x_t | S_t).
         log_A: (E, E) log transition matrix; None at the first frame (the prior is P(S_0)).
     """
     if log_A is None:
         z = log_post + log_lik
     else:
-        pred = log_post[:, None] + log_A
-        top = pred.max(0)
-        z = top + np.log(np.exp(pred - top).sum(0)) + log_lik  # log P(S_t | x_<t) + log P(x_t | S_t)
-    return z - (z.max() + np.log(np.exp(z - z.max()).sum()))
+        pred = log_post[..., :, None] + log_A
+        top = pred.max(-2)
+        z = top + np.log(np.exp(pred - top[..., None, :]).sum(-2)) + log_lik  # log P(S_t | x_<t) + log P(x_t | S_t)
+    m = z.max(-1, keepdims=True)
+    return z - (m + np.log(np.exp(z - m).sum(-1, keepdims=True)))
 
 
 def hmm_forward(log_lik: np.ndarray, log_A: np.ndarray, log_prior_: np.ndarray) -> np.ndarray:
     """(N, E) log-posteriors of the forward recursion over N frames' (N, E) log-likelihoods, from P(S_0)."""
-    out = np.empty_like(np.asarray(log_lik, dtype=np.float64))
-    lp = np.asarray(log_prior_, dtype=np.float64)
-    for t, ll in enumerate(log_lik):
-        lp = out[t] = forward_step(lp, ll, log_A if t else None)
-    return out
+    return hmm_forward_many(np.asarray(log_lik)[None], log_A, log_prior_)[0]
 
 
 def hmm_forward_many(log_lik: np.ndarray, log_A: np.ndarray, log_prior_: np.ndarray) -> np.ndarray:
@@ -148,14 +145,7 @@ def hmm_forward_many(log_lik: np.ndarray, log_A: np.ndarray, log_prior_: np.ndar
     out = np.empty_like(ll)
     lp = np.broadcast_to(np.asarray(log_prior_, dtype=np.float64), (ll.shape[0], ll.shape[2]))
     for t in range(ll.shape[1]):
-        if t:
-            pred = lp[:, :, None] + log_A[None]
-            top = pred.max(1)
-            z = top + np.log(np.exp(pred - top[:, None]).sum(1)) + ll[:, t]
-        else:
-            z = lp + ll[:, t]
-        m = z.max(1, keepdims=True)
-        lp = out[:, t] = z - (m + np.log(np.exp(z - m).sum(1, keepdims=True)))
+        lp = out[:, t] = forward_step(lp, ll[:, t], log_A if t else None)
     return out
 
 
