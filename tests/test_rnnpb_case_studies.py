@@ -129,3 +129,25 @@ def test_experiment_cli_interval_truth_writes_its_report(tmp_path, capsys, monke
     printed = json.loads(capsys.readouterr().out)
     assert printed["walk"] == {k: saved["walk"][k] for k in ("takes_between_ge2", "takes_total", "expected_ge2")}
     assert saved["walk"]["takes_total"] == 10  # one take of each of the ten pairs
+
+
+def test_experiment_cli_interval_prior_reaches_the_preset(tmp_path, capsys, monkeypatch):
+    from emosim.cli.main import main
+    from emosim.model import case_studies
+
+    seen = []
+
+    def fake(out, preset, **kw):
+        seen.append(preset.train)
+        raise SystemExit(0)  # stop before any training
+
+    monkeypatch.setattr(case_studies, "case2_recognition", fake)
+    with pytest.raises(SystemExit):
+        main(["experiment", "case2", "--out", str(tmp_path), "--interval-prior", "300", "--seed", "3"])
+    assert seen[0].interval_prior == 300.0 and seen[0].seed == 3
+    with pytest.raises(SystemExit):
+        main(["experiment", "case2", "--out", str(tmp_path)])
+    assert seen[1].interval_prior == 100.0  # the fast preset's own
+    with pytest.raises(SystemExit) as exc:
+        main(["experiment", "case1", "--out", str(tmp_path), "--interval-prior", "-1"])
+    assert exc.value.code == 2 and "--interval-prior" in capsys.readouterr().err

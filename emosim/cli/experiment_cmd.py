@@ -30,6 +30,8 @@ def _threads(text: str) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `experiment`: the four case studies, the posterior's studies and the contact study."""
+    from emosim.cli.argtypes import float_in
+
     p = sub.add_parser("experiment", help="the paper's case studies on synthetic or Bandai data (JSON, tables, figures)")
     cases = p.add_subparsers(dest="case", metavar="CASE", required=True)
     helps = {"case1": "generation: one net per behaviour, closed loop, PB midpoints, round trip, unseen takes",
@@ -46,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         c.add_argument("--pb-init", default=None, choices=("circle", "features"),
                        help="initial PB layout (default: the preset's)")
         c.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
+        c.add_argument("--interval-prior", type=float_in(0.0, 1e12, lo_open=False), default=None, metavar="W",
+                       help="weight of the interval prior (default: the preset's; fast 100, paper 0 = off)")
         c.add_argument("--threads", type=_threads, default=None,
                        help="torch threads; results depend on it a little (BLAS sums in another order)")
         c.add_argument("--contacts", default=None, choices=("on", "off", "auto"),
@@ -119,7 +123,8 @@ def _study(module: str, args) -> int:
 def _preset(args):
     from emosim.cli.argtypes import preset_from_args
 
-    return preset_from_args(args.preset, contacts=args.contacts, pb_init=args.pb_init, seed=args.seed)
+    return preset_from_args(args.preset, contacts=args.contacts, pb_init=args.pb_init, seed=args.seed,
+                            interval_prior=args.interval_prior)
 
 
 def _round_trip_summary(r: dict) -> dict:
