@@ -116,6 +116,32 @@ def test_lift_off_rises_at_an_angle(walk):
     assert (rise_over_move(0.0) < 1.0).any()
 
 
+def test_a_free_leg_is_never_stretched_straight_and_a_planted_one_is_left_alone():
+    """swing_reach pulls a free ankle towards its hip (the synthetic generator's pull_in) so the leg stays
+    below that fraction of its length; the planted foot and every bone are as without it."""
+    from emosim.constants import BONES
+
+    stand = synth_clip("joy", "stand", duration_s=2.0, fps=30.0)
+    lengths = bone_lengths(stand.positions)[0]
+    J = JOINT_INDEX
+    leg = sum(lengths[BONES.index((J[a], J[b]))] for a, b in (("RightUpperLeg", "RightLowerLeg"), ("RightLowerLeg", "RightFoot")))
+    values = np.zeros((stand.n_frames, 4))
+    values[:, 2:] = 1.0  # the left foot planted throughout, the right one never down
+    reach, pos = {}, {}
+    for swing_reach in (0.0, 0.95):
+        pos[swing_reach], flags = lock_feet(stand.positions, values, stand.fps, lengths, FLOOR,
+                                            FootLockConfig(swing_reach=swing_reach))
+        assert not flags[:, :2].any() and flags[:, 2:].all()
+        assert np.allclose(bone_lengths(pos[swing_reach]), lengths[None], atol=1e-9)
+        reach[swing_reach] = np.linalg.norm(pos[swing_reach][:, J["RightFoot"]] - pos[swing_reach][:, J["RightUpperLeg"]],
+                                            axis=1) / leg
+    assert reach[0.0].max() > 0.95 > reach[0.95].max()  # this stand's free leg hangs nearly straight without it
+    left = [J["LeftLowerLeg"], J["LeftFoot"], J["LeftToe"]]
+    assert np.allclose(pos[0.95][:, left], pos[0.0][:, left], atol=1e-12)
+    with pytest.raises(ConfigError, match="swing_reach"):
+        FootLockConfig(swing_reach=1.5)
+
+
 def test_errors_name_the_problem(walk):
     lengths = bone_lengths(walk.positions)[0]
     with pytest.raises(ShapeError, match="contact values"):

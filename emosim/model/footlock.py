@@ -38,7 +38,7 @@ from emosim.data.clip import Clip
 from emosim.data.metrics import STANCE_MIN_S
 from emosim.data.skeleton import heading_vectors
 from emosim.data.synth._maths import soft_lower
-from emosim.data.synth.feet import leg_ik
+from emosim.data.synth.feet import leg_ik, pull_in
 from emosim.errors import ConfigError, ShapeError
 
 __all__ = ["FootLockConfig", "stance_flags", "lock_feet", "lock_clip"]
@@ -89,6 +89,18 @@ class FootLockConfig:
         lower_s: the pelvis is lowered by a smooth envelope of the reach deficit this
             wide (`emosim.data.synth._maths.soft_lower`); a narrow one bounces the
             whole body (see `smooth_s`).
+        swing_reach: a free ankle's target is pulled towards its hip so that the
+            hip-ankle distance saturates smoothly below this fraction of thigh +
+            shank (`emosim.data.synth.feet.pull_in`), weighted by how free the foot
+            is (1 - its lock weight), as the synthetic generator does for its
+            airborne feet: near full extension the two-link IK moves the knee by
+            centimetres for a millimetre of the ankle (the swing knee of a generated
+            walk accelerated 25-32 mm/frame^2 just before landing at reach 0.98,
+            5-8 without the lock), and the retargeted pelvis took it as single-frame
+            sideways jolts. Synthetic Case 1 trained-PB walks, seeds 0-4, mean root
+            residual after retargeting: 0.000-0.109 BW (3 of 25 over 0.1) with 0,
+            0.000-0.107 (1) with 0.99 (the generator's own value), 0.000-0.093 (0)
+            with 0.95; skate and floating as before (README). 0 turns it off.
     """
 
     threshold: float = 0.5
@@ -101,12 +113,15 @@ class FootLockConfig:
     clearance: float = 2.0
     reach: float = 0.995
     lower_s: float = 0.5
+    swing_reach: float = 0.95
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
             raise ConfigError(f"foot lock threshold {self.threshold}: expected a value in (0, 1)")
         if not 0.0 < self.reach <= 1.0:
             raise ConfigError(f"foot lock reach {self.reach}: expected a value in (0, 1]")
+        if not 0.0 <= self.swing_reach <= 1.0:
+            raise ConfigError(f"foot lock swing_reach {self.swing_reach}: expected 0 (off) or a value in (0, 1]")
         for name in ("min_stance_s", "min_gap_s", "bridge_s", "blend_s", "smooth_s", "lower_s", "clearance"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"foot lock {name}={getattr(self, name)}: expected a value >= 0")
@@ -315,11 +330,12 @@ def lock_feet(positions: np.ndarray, contact_values: np.ndarray, fps: float, bon
             away = a_des[low, :2] - t_des[low, :2]
             a_des[low, :2] = t_des[low, :2] + flat[:, None] * _unit(away)
             a_des[low, 2] = floor[heel]
-        legs.append((hip, knee, ankle, toe, thigh, shank, foot, a_des, t_des, ball))
+        free = 1.0 - np.maximum(bh, bt)
+        legs.append((hip, knee, ankle, toe, thigh, shank, foot, a_des, t_des, ball, free))
 
     # lower the pelvis where a leg cannot reach its ankle (the whole body above the feet moves down)
     deficit = np.zeros(pos.shape[0])
-    for hip, _, _, _, thigh, shank, _, a_des, _, _ in legs:
+    for hip, _, _, _, thigh, shank, _, a_des, _, _, _ in legs:
         reach = config.reach * (thigh + shank)
         dxy2 = ((a_des[:, :2] - pos[:, hip, :2]) ** 2).sum(-1)
         z_max = a_des[:, 2] + np.sqrt(np.maximum(reach ** 2 - dxy2, 0.0))
@@ -329,7 +345,9 @@ def lock_feet(positions: np.ndarray, contact_values: np.ndarray, fps: float, bon
 
     fwd2 = heading_vectors(pos)
     heading = np.concatenate([fwd2, np.zeros((len(fwd2), 1))], axis=1)
-    for hip, knee, ankle, toe, thigh, shank, foot, a_des, t_des, ball in legs:
+    for hip, knee, ankle, toe, thigh, shank, foot, a_des, t_des, ball, free in legs:
+        if config.swing_reach > 0:  # a free leg never stretches straight (locked ankles are left where they are)
+            a_des = a_des + free * (pull_in(pos[:, hip], a_des, config.swing_reach * (thigh + shank)) - a_des)
         # bend the knee the way the generated knee bends (a small forward part keeps a straight leg defined)
         pole = pos[:, knee] - 0.5 * (pos[:, hip] + pos[:, ankle]) + 0.05 * heading
         k, a = leg_ik(pos[:, hip], a_des, _unit(pole), thigh, shank)
