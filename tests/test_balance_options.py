@@ -1,5 +1,6 @@
 """The balance controller's optional mechanisms (off by default): sensed landing, late-landing
-depth, capture-point (DCM) feedback and reference phase adaptation. Each test checks the
+depth and touch-down speed, capture-point (DCM) feedback and the reference clock (phase
+adaptation ahead and behind, waiting for a landing) with the rollouts it warps. Each test checks the
 behaviour the option exists for, against the same state without it."""
 
 from __future__ import annotations
@@ -128,16 +129,23 @@ def test_dcm_and_clipped_feedback_never_ask_for_a_centre_of_pressure_outside_the
         assert -0.011 < implied[name] < -0.002, name  # inside the feet, by about the margin
 
 
-def test_phase_adaptation_runs_the_clock_ahead_only_while_the_body_leads():
+@pytest.fixture(scope="module")
+def short_walk():
     import torch
 
     from emosim.data.synth import synth_clip
     from retarget import RetargetConfig, retarget
 
     torch.set_num_threads(1)
-    walk = retarget(synth_clip("neutral", "walk", subject="s1", duration_s=1.5, fps=60.0), config=RetargetConfig.fast())
+    return retarget(synth_clip("neutral", "walk", subject="s1", duration_s=1.5, fps=60.0), config=RetargetConfig.fast())
+
+
+@pytest.mark.parametrize("slow", [False, True])
+def test_phase_adaptation_runs_the_clock_ahead_while_the_body_leads_and_behind_only_if_allowed(short_walk, slow):
+    walk = short_walk
     m = balance_model(walk.spec())
-    cfg = BalanceConfig(phase_gain=2.0, phase_max_rate=0.3, phase_max_lead_s=0.005)
+    cfg = BalanceConfig(phase_gain=2.0, phase_max_rate=0.3, phase_max_lead_s=0.005,
+                        phase_slow_rate=0.3 if slow else 0.0)
     cref = ControlReference(m, walk.qpos, walk.fps, walk.contacts, cfg)
     t0 = 0.5
     k = cref.frame(t0)
@@ -153,14 +161,89 @@ def test_phase_adaptation_runs_the_clock_ahead_only_while_the_body_leads():
         if leads:
             # The clock ran at its capped rate until it was the capped lead ahead.
             assert ctl.rate_max == pytest.approx(1.3) and ctl.lead_max_s == pytest.approx(0.005)
+            assert ctl.lag_max_s == 0.0
+        elif slow:
+            # Behind: the slowest rate until the capped lag.
+            assert ctl.rate_min == pytest.approx(0.7) and ctl.lag_max_s == pytest.approx(0.005)
+            assert ctl.lead_max_s == 0.0 and ctl.reference_time(t0 + 20 * dt) == pytest.approx(t0 + 20 * dt - 0.005)
         else:
-            assert ctl.rate_max == 1.0 and ctl.lead_max_s == 0.0  # never slower than real time
+            assert ctl.rate_max == 1.0 and ctl.rate_min == 1.0 and ctl.lag_max_s == 0.0  # never slower than real time
     assert BalanceController(m, cref, BalanceConfig()).reference_time(0.7) == 0.7  # off by default
+
+
+def test_the_clock_waits_while_a_scheduled_foot_has_not_landed(motor):
+    cfg = BalanceConfig(phase_wait_landing=True, phase_slow_rate=0.3, phase_max_lead_s=0.3)
+    cref = ControlReference(motor, _standing(motor, 120), 120.0, None, cfg)
+    dt = 1.0 / cfg.control_hz
+    for lift, late in ((0.0, False), (0.01, True)):
+        q = motor.qpos0.copy()
+        q[2] += lift  # 1 cm up: the schedule has both feet down, neither touches
+        data = _state(motor, q)
+        ctl = BalanceController(motor, cref, cfg)
+        for i in range(10):
+            ctl.compute(data, 0.1 + i * dt)
+        tau = ctl.reference_time(0.1 + 10 * dt)
+        if late:
+            assert ctl.late_steps == 10 and ctl.rate_min == pytest.approx(0.7)
+            assert tau == pytest.approx(0.1 + 10 * dt * 0.7)  # started at 0.1, then 0.7 s of reference per second
+        else:
+            assert ctl.late_steps == 0 and ctl.rate_min == 1.0 and tau == pytest.approx(0.1 + 10 * dt)
+
+
+def test_a_late_foot_is_brought_down_at_the_landing_speed(motor):
+    q = motor.qpos0.copy()
+    q[2] += 0.01  # both feet scheduled down and not touching: both are late
+    qvel = np.zeros(motor.nv)
+    for vz in (0.0, -0.3):
+        qvel[2] = vz
+        data = _state(motor, q, qvel)
+        rows = {}
+        for speed in (0.0, 0.2):
+            cfg = BalanceConfig(landing_speed_mps=speed)
+            ctl = BalanceController(motor, ControlReference(motor, _standing(motor, 30), 120.0, None, cfg), cfg)
+            ctx = ctl.context(data, 0.05)
+            rows[speed] = {r.name: r for r in ctl.task_rows(ctx)}["right_foot_swing_position"]
+        ctl.tasks[2]._jac.body(motor, data, ctl.ref.body_ids[FOOT_BODIES[0]])
+        bias = float(ctl.tasks[2]._jac.dotp[2] @ data.qvel)
+        # A velocity servo: kd (-0.2 - vz), whatever the height; the horizontal rows are unchanged.
+        assert rows[0.2].target[2] == pytest.approx(BalanceConfig().swing_kd * (-0.2 - vz) - bias, abs=1e-6)
+        assert rows[0.2].target[2] != pytest.approx(rows[0.0].target[2], abs=0.1)
+        np.testing.assert_allclose(rows[0.2].target[:2], rows[0.0].target[:2])
+
+
+def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short_walk, tmp_path):
+    from emosim.evaluate.report import rollout_summary
+    from emosim.sim import TrackConfig, track
+    from emosim.sim.rollout import Rollout
+
+    plain = track(short_walk, TrackConfig(mode="balance"))
+    lag = 0.05
+    warped = track(short_walk, TrackConfig(mode="balance", balance=BalanceConfig(
+        phase_wait_landing=True, phase_gain=2.0, phase_slow_rate=0.3, phase_max_lead_s=lag)))
+    T = short_walk.qpos.shape[0]
+    assert plain.sim_time_s is None and plain.clock_warp_mean() == 1.0
+    for roll in (plain, warped):
+        assert roll.n_frames == T
+    st = warped.sim_time_s
+    assert st.shape == (T,) and st[0] == 0.0 and np.all(np.diff(st) > 0)
+    clock_lag = warped.clock_lag_s()
+    assert np.all(np.abs(clock_lag) <= lag + 0.01) and np.abs(clock_lag).max() > 1e-3  # bounded, and it did warp
+    s = rollout_summary(warped)
+    assert s["clock_lag_max_s"] == pytest.approx(max(0.0, clock_lag.max()))
+    assert s["clock_warp_mean"] == pytest.approx((T - 1) / warped.fps / st[-1])
+    assert s["mpjpe_sim_time_mm"] != s["mpjpe_mm"]  # judged at two different reference times
+    p = rollout_summary(plain)
+    assert p["clock_warp_mean"] == 1.0 and p["clock_lag_max_s"] == 0.0 and p["mpjpe_sim_time_mm"] == pytest.approx(p["mpjpe_mm"])
+    back = Rollout.load(warped.save(tmp_path / "warped.npz"))
+    np.testing.assert_array_equal(back.sim_time_s, st)
+    np.testing.assert_array_equal(back.error_sim_time_mm(), warped.error_sim_time_mm())
+    assert Rollout.load(plain.save(tmp_path / "plain.npz")).sim_time_s is None
 
 
 def test_option_ranges_are_checked():
     from emosim.errors import ConfigError
 
-    for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0)):
+    for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0),
+                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0), dict(phase_wait_landing=True)):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             BalanceConfig(**bad)

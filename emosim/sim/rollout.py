@@ -56,6 +56,14 @@ class Rollout:
         qp_failures: balance-controller QP solves that failed (the previous torques were held).
         qp_seconds: wall-clock seconds the balance controller spent in its QP solver.
         tracking_threshold_mm, tracking_window_s: the tracking rule the stop_reason applied.
+        sim_time_s: (K,) simulation time of each frame where the controller's reference clock was
+            warped (BalanceConfig.phase_gain / phase_wait_landing): frame k is then the body when
+            that clock reached the reference's frame k, and every per-frame error, the stop
+            reason and `completed` are judged there (the reference at its tracked time); None
+            where frame k is simulation time k / fps.
+        keypoints_ref_sim_time_m: (K, 26, 3) with a warped clock, the reference's keypoints at
+            each frame's simulation time instead (held at the reference's end): the error
+            against them (`error_sim_time_mm`) is reported beside the tracked-time error.
     """
 
     mode: str
@@ -83,6 +91,8 @@ class Rollout:
     qp_seconds: float = 0.0
     tracking_threshold_mm: float = 100.0
     tracking_window_s: float = 1.0
+    sim_time_s: np.ndarray | None = None
+    keypoints_ref_sim_time_m: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -108,6 +118,24 @@ class Rollout:
         """(K,) per-frame mean keypoint error against the reference, mm (pelvis subtracted if root_relative)."""
         return per_frame_error_mm(self.keypoints_world_m, self.keypoints_ref_world_m, root_relative)
 
+    def error_sim_time_mm(self, root_relative: bool = False) -> np.ndarray:
+        """(K,) per-frame error against the reference at simulation time (`error_mm` where the clock was not warped)."""
+        if self.keypoints_ref_sim_time_m is None:
+            return self.error_mm(root_relative)
+        return per_frame_error_mm(self.keypoints_world_m, self.keypoints_ref_sim_time_m, root_relative)
+
+    def clock_lag_s(self) -> np.ndarray:
+        """(K,) how far the reference clock was behind simulation time at each frame, s (< 0: ahead; zeros unwarped)."""
+        if self.sim_time_s is None:
+            return np.zeros(self.n_frames)
+        return self.sim_time_s - np.arange(self.n_frames) / self.fps
+
+    def clock_warp_mean(self) -> float:
+        """Reference seconds tracked per simulated second over the rollout (1 where the clock was not warped)."""
+        if self.sim_time_s is None or self.n_frames < 2 or self.sim_time_s[-1] <= 0:
+            return 1.0
+        return float((self.n_frames - 1) / self.fps / self.sim_time_s[-1])
+
     def external_force_bw(self) -> np.ndarray:
         """(K,) magnitude of every force applied from outside the body (assist wrench, pushes), in body weights."""
         total = self.residual_wrench[:, :3] + self.push_force_n
@@ -131,8 +159,12 @@ class Rollout:
                    "tracking_window_s": float, "time_to_fall_s": float}
         kinds = {str: "str", float: "float", int: "int", bool: "bool"}
         names = [f.name for f in dataclasses.fields(cls)]
+        optional = ("sim_time_s", "keypoints_ref_sim_time_m")  # absent from older files; NaN: None
         fields = {n: kinds[scalars[n]] if n in scalars else "float" for n in names}
-        values = read_npz(path, "rollout", fields, required=tuple(names))
+        values = read_npz(path, "rollout", fields, required=tuple(n for n in names if n not in optional))
+        for n in optional:
+            if n in values and values[n].ndim == 0:
+                values[n] = None
         for n, kind in scalars.items():
             if values[n].ndim != 0:
                 raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")

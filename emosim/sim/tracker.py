@@ -219,27 +219,45 @@ class _Physics:
         self.data.xfrc_applied[self.push_body, :3] = force
         return force
 
+    def clock(self, steps: int) -> float | None:
+        """The reference time reached after `steps` physics steps, or None when it is simulation time."""
+        return None
+
     def run(self, record: _Recorder) -> tuple[int, bool, float | None, str]:
-        """Steps to the end (or a stop); returns steps done, fell, time to fall, stop reason."""
+        """Steps to the end (or a stop); returns steps done, fell, time to fall, stop reason.
+
+        Frame k is recorded when simulation time reaches k / fps, or, for a controller with a warped
+        reference clock (`clock`), when that clock does: the rollout then covers the whole reference
+        in however much simulation time the clock took (its bounded lead or lag), and
+        `self.sim_times` holds the simulation time of every recorded frame.
+        """
         T, fps, dt, cfg = self.qpos_ref.shape[0], self.fps, self.dt, self.config
         n_steps = int(round((T - 1) / fps / dt))
+        warped = self.clock(0) is not None
+        if warped:  # the clock's lag is bounded: this many more steps always reach the end
+            n_steps += int(np.ceil(self.max_clock_lag_s() / dt)) + 2
         record_at = np.round(np.arange(1, T) / fps / dt).astype(int)
         cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
         d = self.data
         record(d, self.wrench())
+        self.sim_times = [0.0]
         fell, time_to_fall, reason = False, None, "completed"
         k, steps, push = 1, 0, np.zeros(3)
         for s in range(n_steps):
+            if k >= T:
+                break
             push = self.push_now(s)
             self.before_step(s)
             self.step(s)
             steps += 1
-            if k < T and steps >= record_at[k - 1]:
+            due = self.clock(steps) >= k / fps - 1e-9 if warped else steps >= record_at[k - 1]
+            if k < T and due:
                 if any(d.warning[w].number > 0 for w in _BAD_WARNINGS) or not np.isfinite(d.qpos).all():
                     names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
                     reason = f"diverged at {k / fps:.3f} s: " + (", ".join(names) if names else "non-finite state")
                     break
                 record(d, self.wrench(), push)
+                self.sim_times.append(steps * dt)
                 if not fell:
                     low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
                     # Tilt relative to the reference's own thorax: a bowed (sad) posture is not a fall.
@@ -251,7 +269,12 @@ class _Physics:
                 k += 1
         if fell and not reason.startswith("diverged"):
             reason = "fell"
+        elif warped and k < T and reason == "completed":  # cannot happen with a bounded clock; never called completed
+            reason = f"did not reach the end of the reference ({k} of {T} frames)"
         return steps, fell, time_to_fall, reason
+
+    def max_clock_lag_s(self) -> float:
+        return 0.0
 
 
 class _PD(_Physics):
@@ -332,6 +355,13 @@ class _Balance(_Physics):
 
     def before_step(self, s: int) -> None:
         pass
+
+    def clock(self, steps: int) -> float | None:
+        ctl = self.controller
+        return ctl.clock_at(steps * self.dt) if ctl.warped else None
+
+    def max_clock_lag_s(self) -> float:
+        return self.config.balance.phase_max_lead_s
 
     def step(self, s: int) -> None:
         m, d = self.model, self.data
@@ -427,6 +457,16 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         if lost is not None:
             reason = f"lost tracking at {lost:.2f} s"
     mass = float(sim_model.body_subtreemass[0])
+    sim_time = kp_sim_time = None
+    if physics is not None and getattr(physics, "clock", None) is not None and physics.clock(0) is not None:
+        # A warped reference clock: frame k is the reference at k / fps, reached at simulation time
+        # sim_time[k]; the reference at that simulation time (held at its end) is kept beside it.
+        sim_time = np.array(physics.sim_times[:K])
+        full = reference_keypoints(sim_model, qpos_ref)
+        u = np.clip(sim_time * fps, 0.0, qpos_ref.shape[0] - 1)
+        i = np.minimum(u.astype(int), qpos_ref.shape[0] - 2)
+        w = (u - i)[:, None, None]
+        kp_sim_time = (1.0 - w) * full[i] + w * full[i + 1]
     return Rollout(
         mode=config.mode,
         fps=float(fps),
@@ -453,6 +493,8 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         qp_seconds=physics.qp_seconds if physics is not None else 0.0,
         tracking_threshold_mm=config.tracking_threshold_mm,
         tracking_window_s=config.tracking_window_s,
+        sim_time_s=sim_time,
+        keypoints_ref_sim_time_m=kp_sim_time,
     )
 
 

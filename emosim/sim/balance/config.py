@@ -153,6 +153,9 @@ class BalanceConfig:
     phase_max_rate: float = 0.3
     phase_max_lead_s: float = 0.3
     phase_min_speed_mps: float = 0.1
+    phase_slow_rate: float = 0.0
+    phase_wait_landing: bool = False
+    landing_speed_mps: float = 0.0
     sensed_landing: bool = False
     sensed_phase: float = 0.6
     clearance_m: float = 0.04
@@ -170,6 +173,11 @@ class BalanceConfig:
             raise ConfigError("BalanceConfig: control_hz, cutoff_hz and resample_hz must be > 0")
         if self.phase_max_rate > 1:
             raise ConfigError(f"BalanceConfig.phase_max_rate = {self.phase_max_rate!r}: expected at most 1 (twice real time)")
+        if self.phase_slow_rate >= 1:
+            raise ConfigError(f"BalanceConfig.phase_slow_rate = {self.phase_slow_rate!r}: expected less than 1 (a clock that stops)")
+        if self.phase_wait_landing and self.phase_slow_rate <= 0:
+            raise ConfigError("BalanceConfig.phase_wait_landing = True needs phase_slow_rate > 0: the rate the clock "
+                              "runs at while a landing is late")
         if self.sensed_phase > 1:
             raise ConfigError(f"BalanceConfig.sensed_phase = {self.sensed_phase!r}: expected a swing phase in [0, 1]")
         if not 0 < self.mu <= 2:

@@ -60,8 +60,11 @@ class BalanceController:
     Attributes:
         qp_failures: solves that did not return an optimum (the previous torques were kept).
         solves: QP solves so far; solve_seconds: time spent in the solver.
-        lead_max_s, lead_sum_s, rate_max: with config.phase_gain > 0, the largest and the summed
-            (over solves) lead of the reference clock over simulation time, and its largest rate.
+        lead_max_s, lag_max_s, lead_sum_s, rate_max, rate_min: with a warped clock (`warped`), the
+            largest lead and lag of the reference clock over simulation time, the summed lead (over
+            solves), and its largest and smallest rate.
+        late_steps: with phase_wait_landing, the solves at which a foot the schedule has down did
+            not touch yet (the clock ran at its slowest rate).
         last: the latest plan: "qdd" (nv,), "forces" (nc, 3), "points" (nc, 3), "tau" (nu,).
     """
 
@@ -90,7 +93,8 @@ class BalanceController:
             OrientationTask(HUMANOID_ROOT_BODY, c.orient_kp, c.orient_kd, c.w_orient, nv),
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),
             *(SwingFootTask(s, c.swing_kp, c.swing_kd, c.w_swing, nv, c.clearance_m, c.place_lat_pos,
-                            c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m) for s in range(2)),
+                            c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m,
+                            c.landing_speed_mps) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
@@ -109,8 +113,9 @@ class BalanceController:
         self._control_dt = 1.0 / config.control_hz
         self._clock: tuple[float, float] | None = None  # (simulation time, reference time) of the last step
         self._rate = 1.0
-        self.lead_max_s = self.lead_sum_s = 0.0
-        self.rate_max = 1.0
+        self.lead_max_s = self.lead_sum_s = self.lag_max_s = 0.0
+        self.rate_max = self.rate_min = 1.0
+        self.late_steps = 0
         self.last: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ context
@@ -165,35 +170,64 @@ class BalanceController:
                 out[b] = True
         return out
 
+    @property
+    def warped(self) -> bool:
+        """Whether the reference clock may differ from simulation time (phase_gain > 0 or phase_wait_landing)."""
+        return self.config.phase_gain > 0 or self.config.phase_wait_landing
+
     def reference_time(self, t: float) -> float:
-        """The reference time the controller tracks at simulation time t: t itself, or with
-        `phase_gain` > 0 a clock that runs faster (never slower) while the body's centre of mass
-        leads the reference's along its path, at most `phase_max_rate` faster and
-        `phase_max_lead_s` ahead. The rollout is still judged against the reference at t."""
+        """The reference time the controller tracks at simulation time t: t itself, or with a warped
+        clock (`phase_gain` > 0 or `phase_wait_landing`) one that runs at the rate set by the last
+        step (_update_rate), kept within `phase_max_lead_s` of t (ahead, or with `phase_slow_rate`
+        > 0 behind)."""
         c = self.config
-        if c.phase_gain <= 0:
+        if not self.warped:
             return t
         if self._clock is None or t < self._clock[0]:
             self._clock = (t, t)
         t_prev, tau = self._clock
         tau = min(tau + self._rate * (t - t_prev), t + c.phase_max_lead_s)
-        tau = max(tau, t)
+        tau = max(tau, t - c.phase_max_lead_s if self.slows else t)
         self._clock = (t, tau)
         self.lead_max_s = max(self.lead_max_s, tau - t)
+        self.lag_max_s = max(self.lag_max_s, t - tau)
         self.lead_sum_s += tau - t
         self.rate_max = max(self.rate_max, self._rate)
+        self.rate_min = min(self.rate_min, self._rate)
         return tau
 
+    @property
+    def slows(self) -> bool:
+        """Whether the warped clock may fall behind simulation time."""
+        return self.config.phase_slow_rate > 0
+
+    def clock_at(self, t: float) -> float:
+        """The reference time reached at simulation time t (>= the last control step's), for recording."""
+        if not self.warped or self._clock is None:
+            return t
+        t_prev, tau = self._clock
+        return tau + self._rate * (t - t_prev)
+
     def _update_rate(self, ctx: StepContext) -> None:
-        """The reference clock's rate for the next step from how far (in time) the body leads."""
+        """The reference clock's rate for the next step: from how far (in time) the body's centre of
+        mass leads the reference's along its path (phase_gain; a lag slows it only down to
+        1 - phase_slow_rate), and, with phase_wait_landing, that slowest rate while a foot the
+        schedule has down does not touch the floor yet."""
         c = self.config
+        low = 1.0 - c.phase_slow_rate
+        rate = 1.0
         v = ctx.s["com_vel"][:2]
         speed = float(np.linalg.norm(v))
-        if speed < c.phase_min_speed_mps:
-            self._rate = 1.0
-            return
-        lead_s = float((ctx.com[:2] - ctx.s["com"][:2]) @ v) / speed**2
-        self._rate = 1.0 + min(max(c.phase_gain * lead_s, 0.0), c.phase_max_rate)
+        if c.phase_gain > 0 and speed >= c.phase_min_speed_mps:
+            lead_s = float((ctx.com[:2] - ctx.s["com"][:2]) @ v) / speed**2
+            rate = 1.0 + c.phase_gain * lead_s
+        if c.phase_wait_landing:
+            stance = self.ref.stance[ctx.frame]
+            late = [(stance[2 * f] or stance[2 * f + 1]) and not ctx.feet_down[f] for f in range(2)]
+            self.late_steps += int(any(late))
+            if any(late):
+                rate = low
+        self._rate = float(min(max(rate, low), 1.0 + c.phase_max_rate))
 
     def context(self, data: mujoco.MjData, t: float) -> StepContext:
         """Everything the tasks read at reference time t (data after mj_step1 or mj_forward)."""
@@ -217,7 +251,7 @@ class BalanceController:
             mujoco.mj_subtreeVel(m, data)
             angmom = data.subtree_angmom[self.root].copy()
         sample = ref.sample(t)
-        if t >= ref.duration_s and self.config.phase_gain > 0:
+        if t >= ref.duration_s and self.warped:
             # A clock run ahead of the reference's end holds its last pose, at rest.
             for k in sample:
                 if not (k in ("qpos", "com") or k.endswith(".pos") or k.endswith(".quat")):
@@ -240,7 +274,7 @@ class BalanceController:
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:
         """Torques (nu,) for the state in `data` at simulation time t (call after mj_step1)."""
         ctx = self.context(data, self.reference_time(t))
-        if self.config.phase_gain > 0:
+        if self.warped:
             self._update_rate(ctx)
         m, nv, c = self.model, self.nv, self.config
         nc = ctx.points.shape[0]

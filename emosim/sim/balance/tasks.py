@@ -253,9 +253,10 @@ class SwingFootTask:
     """
 
     def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
-                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0):
+                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
+                 landing_speed_mps: float = 0.0):
         self.side, self.body = side, FOOT_BODIES[side]
-        self.late_depth_m = late_depth_m
+        self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
         self.kp, self.kd, self.weight = kp, kd, weight
         self.clearance_m = clearance_m
         self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
@@ -292,6 +293,10 @@ class SwingFootTask:
         qd = d.qvel
         lin = (s[self.body + ".lin_acc"] + self.kp * (target - d.xpos[b])
                + self.kd * (s[self.body + ".lin"] - self._jac.jacp @ qd))
+        if not np.isfinite(phase) and self.landing_speed_mps > 0:
+            # Scheduled down but not touching: instead of a height target on the floor (approached ever
+            # more slowly), a velocity servo that brings the foot down at landing_speed_mps until it touches.
+            lin[2] = self.kd * (-self.landing_speed_mps - float(self._jac.jacp[2] @ qd))
         err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
         ang = (s[self.body + ".ang_acc"] + self.kp * err
                + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ qd))
