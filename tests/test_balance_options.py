@@ -212,7 +212,7 @@ def test_a_late_foot_is_brought_down_at_the_landing_speed(motor):
 
 
 def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short_walk, tmp_path):
-    from emosim.evaluate.report import rollout_summary
+    from emosim.evaluate.report import clock_summary
     from emosim.sim import TrackConfig, track
     from emosim.sim.rollout import Rollout
 
@@ -228,12 +228,13 @@ def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short
     assert st.shape == (T,) and st[0] == 0.0 and np.all(np.diff(st) > 0)
     clock_lag = warped.clock_lag_s()
     assert np.all(np.abs(clock_lag) <= lag + 0.01) and np.abs(clock_lag).max() > 1e-3  # bounded, and it did warp
-    s = rollout_summary(warped)
+    s = clock_summary(warped)
     assert s["clock_lag_max_s"] == pytest.approx(max(0.0, clock_lag.max()))
     assert s["clock_warp_mean"] == pytest.approx((T - 1) / warped.fps / st[-1])
-    assert s["mpjpe_sim_time_mm"] != s["mpjpe_mm"]  # judged at two different reference times
-    p = rollout_summary(plain)
-    assert p["clock_warp_mean"] == 1.0 and p["clock_lag_max_s"] == 0.0 and p["mpjpe_sim_time_mm"] == pytest.approx(p["mpjpe_mm"])
+    assert s["mpjpe_sim_time_mm"] != pytest.approx(float(warped.error_mm().mean()))  # two different reference times
+    p = clock_summary(plain)
+    assert p["clock_warp_mean"] == 1.0 and p["clock_lag_max_s"] == 0.0
+    assert p["mpjpe_sim_time_mm"] == pytest.approx(float(plain.error_mm().mean()))
     back = Rollout.load(warped.save(tmp_path / "warped.npz"))
     np.testing.assert_array_equal(back.sim_time_s, st)
     np.testing.assert_array_equal(back.error_sim_time_mm(), warped.error_sim_time_mm())

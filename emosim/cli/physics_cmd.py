@@ -74,13 +74,14 @@ def _caption(reference, clip, mode: str) -> str:
 
 def _track(args: argparse.Namespace) -> int:
     from emosim.evaluate import rollout_summary
+    from emosim.evaluate.report import clock_summary
     from emosim.sim import TrackConfig, track
 
     reference, _ = load_reference(args.motion)
     roll = track(reference, TrackConfig(mode=args.mode))
     if args.out is not None:
         roll.save(args.out)
-    summary = {"motion": str(args.motion), **rollout_summary(roll, reference.n_frames),
+    summary = {"motion": str(args.motion), **rollout_summary(roll, reference.n_frames), **clock_summary(roll),
                "physics_steps": roll.physics_steps,
                "steps_per_s": roll.physics_steps / max(roll.wall_time_s, 1e-9)}
     print(to_json(summary) if args.json else "\n".join(f"{k}: {v}" for k, v in summary.items()))

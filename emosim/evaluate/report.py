@@ -38,7 +38,7 @@ from emosim.sim import Rollout, TrackConfig, track_arrays
 from emosim.sim.tracker import model_and_spec, same_humanoid
 
 __all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_arrays", "report_reference",
-           "report_markdown", "rollout_summary", "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
+           "report_markdown", "rollout_summary", "clock_summary", "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
 
 #: The rows the markdown table puts first: can the humanoid do it, and how much help does it need?
 HEADLINE_KEYS: tuple[str, ...] = (
@@ -83,11 +83,7 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
     Keys: mode, frames (of the reference), frames_simulated, stop_reason, completed, fell,
     time_to_fall_s (None if it did not fall), mpjpe_mm, mpjpe_root_relative_mm (means over
     frames and keypoints), external_force_bw_mean / _max (assist's pelvis wrench and any push;
-    0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s; and for a warped
-    reference clock (balance with phase_gain / phase_wait_landing; 0, 1 and the same errors
-    otherwise) clock_lag_max_s, clock_lead_max_s, clock_warp_mean (reference s per simulated s)
-    and the errors against the reference at simulation time, mpjpe_sim_time_mm and
-    mpjpe_root_relative_sim_time_mm (mpjpe_mm and the stop reason use the tracked reference time).
+    0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s.
     """
     sim, ref = roll.keypoints_world_m, roll.keypoints_ref_world_m
     external = roll.external_force_bw()
@@ -106,8 +102,23 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
         "qp_failures": int(roll.qp_failures),
         "realtime_factor": float(roll.realtime_factor),
         "wall_time_s": float(roll.wall_time_s),
-        "clock_lag_max_s": float(max(0.0, roll.clock_lag_s().max())),
-        "clock_lead_max_s": float(max(0.0, -roll.clock_lag_s().min())),
+    }
+
+
+def clock_summary(roll: Rollout) -> dict[str, float]:
+    """The reference clock of a rollout (`emosim track --json` adds these to rollout_summary's keys).
+
+    A balance controller with a warped clock (BalanceConfig.phase_gain / phase_wait_landing)
+    tracks the reference at a time that may lead or lag simulation time; rollout_summary's
+    errors and stop reason are then judged at the tracked reference time. Keys:
+    clock_lag_max_s, clock_lead_max_s (how far the clock fell behind / ran ahead), clock_warp_mean
+    (reference s per simulated s), and the errors against the reference at simulation time,
+    mpjpe_sim_time_mm and mpjpe_root_relative_sim_time_mm; unwarped: 0, 0, 1 and the same errors.
+    """
+    lag = roll.clock_lag_s()
+    return {
+        "clock_lag_max_s": float(max(0.0, lag.max())),
+        "clock_lead_max_s": float(max(0.0, -lag.min())),
         "clock_warp_mean": roll.clock_warp_mean(),
         "mpjpe_sim_time_mm": float(roll.error_sim_time_mm().mean()),
         "mpjpe_root_relative_sim_time_mm": float(roll.error_sim_time_mm(True).mean()),
