@@ -190,11 +190,12 @@ def test_the_clock_waits_while_a_scheduled_foot_has_not_landed(motor):
             assert ctl.late_steps == 0 and ctl.rate_min == 1.0 and tau == pytest.approx(0.1 + 10 * dt)
 
 
-def test_a_late_foot_is_brought_down_at_the_landing_speed(motor):
-    q = motor.qpos0.copy()
-    q[2] += 0.01  # both feet scheduled down and not touching: both are late
-    qvel = np.zeros(motor.nv)
-    for vz in (0.0, -0.3):
+def test_a_late_foot_comes_down_at_least_at_the_landing_speed(motor):
+    # Both feet scheduled down and not touching (the body lifted): both are late.
+    for lift, vz, servo_wins in ((0.01, 0.0, True), (0.01, -0.3, True), (0.05, 0.0, False)):
+        q = motor.qpos0.copy()
+        q[2] += lift
+        qvel = np.zeros(motor.nv)
         qvel[2] = vz
         data = _state(motor, q, qvel)
         rows = {}
@@ -204,11 +205,13 @@ def test_a_late_foot_is_brought_down_at_the_landing_speed(motor):
             ctx = ctl.context(data, 0.05)
             rows[speed] = {r.name: r for r in ctl.task_rows(ctx)}["right_foot_swing_position"]
         ctl.tasks[2]._jac.body(motor, data, ctl.ref.body_ids[FOOT_BODIES[0]])
-        bias = float(ctl.tasks[2]._jac.dotp[2] @ data.qvel)
-        # A velocity servo: kd (-0.2 - vz), whatever the height; the horizontal rows are unchanged.
-        assert rows[0.2].target[2] == pytest.approx(BalanceConfig().swing_kd * (-0.2 - vz) - bias, abs=1e-6)
-        assert rows[0.2].target[2] != pytest.approx(rows[0.0].target[2], abs=0.1)
-        np.testing.assert_allclose(rows[0.2].target[:2], rows[0.0].target[:2])
+        servo = BalanceConfig().swing_kd * (-0.2 - vz) - float(ctl.tasks[2]._jac.dotp[2] @ data.qvel)
+        height = rows[0.0].target[2]
+        # The lower of the floor-height target's and the velocity servo's kd (-0.2 - vz) accelerations:
+        # 1 cm up the height target asks little (or brakes hard), 5 cm up it asks more than the servo.
+        assert rows[0.2].target[2] == pytest.approx(min(height, servo), abs=1e-6)
+        assert (servo < height - 1.0) if servo_wins else (height < servo - 1.0)
+        np.testing.assert_allclose(rows[0.2].target[:2], rows[0.0].target[:2])  # horizontal rows unchanged
 
 
 def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short_walk, tmp_path):
@@ -239,6 +242,20 @@ def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short
     np.testing.assert_array_equal(back.sim_time_s, st)
     np.testing.assert_array_equal(back.error_sim_time_mm(), warped.error_sim_time_mm())
     assert Rollout.load(plain.save(tmp_path / "plain.npz")).sim_time_s is None
+
+
+def test_short_stance_gaps_are_bridged_and_long_ones_kept(motor):
+    frames = 120
+    q = _standing(motor, frames)
+    q[40:45, 2] += 0.015  # lifted 1.5 cm for 5 frames (0.04 s): every box lets go briefly
+    q[70:100, 2] += 0.015  # ... and for 30 frames (0.25 s)
+    plain = ControlReference(motor, q, 120.0, None, BalanceConfig(cutoff_hz=50.0))
+    assert not plain.stance[41:44].any() and not plain.stance[75:95].any()  # both gaps exist without the option
+    cref = ControlReference(motor, q, 120.0, None, BalanceConfig(cutoff_hz=50.0, stance_gap_s=0.1))
+    assert cref.stance[38:47].all()  # the short one is bridged, on the corners that were down before it
+    np.testing.assert_array_equal(cref.corner_down[42], plain.corner_down[38])
+    assert not cref.stance[75:95].any()  # the long one is a swing
+    np.testing.assert_array_equal(cref.stance[:38], plain.stance[:38])
 
 
 def test_option_ranges_are_checked():

@@ -71,6 +71,9 @@ class BalanceConfig:
             scheduled down when its lowest reference corner is within stance_height_m of the
             floor and its foot moves slower than stance_speed_mps (mocap stance detection
             misses the first frames of a heel strike).
+        stance_gap_s: a box let go for less than this between two stances keeps its stance (on the
+            corners it had down) through the gap (0: off): mocap heels that rise a few mm mid-stance
+            leave the body on one toe box for 0.05-0.14 s (back happy, five times). Measured: GAP.
         release_height_m: ... and a corner carries force only while the reference holds it lower
             than this (the heel corners of a foot rolling onto its toes are released, or holding
             them down fights the roll); bridge_flight: a frame where no box would be in stance
@@ -80,18 +83,38 @@ class BalanceConfig:
             corner unloads before it has to lift).
         phase_gain: reference phase adaptation (0: off): while the body's centre of mass leads
             the reference's by lead seconds along the reference's path, the reference clock runs
-            1 + phase_gain * lead times as fast, never slower than real time, at most
-            1 + phase_max_rate, and at most phase_max_lead_s ahead of simulation time (below
-            phase_min_speed_mps of reference speed it does not move ahead). Past the
-            reference's end the last pose is held at rest. Rollouts are still judged
-            against the reference at simulation time. Measured (gain 2): 15 of 28 Bandai walks
-            within the bounds (forwards proud completes, root-relative 41 mm; back angry and
-            back not-confident fall), lead up to the 0.3 s cap on the walks that fall.
+            1 + phase_gain * lead times as fast, at most 1 + phase_max_rate; while it lags (lead
+            < 0) it runs slower only with phase_slow_rate > 0, down to 1 - phase_slow_rate. The
+            clock stays within phase_max_lead_s of simulation time, ahead or behind (below
+            phase_min_speed_mps of reference speed the lead is not measured). Past the
+            reference's end the last pose is held at rest.
+            How a warped rollout is judged: frame k is recorded when the clock reaches the
+            reference's frame k, so the rollout covers the whole reference (it takes up to
+            phase_max_lead_s more or less simulation time), and its errors, tracking rule and
+            stop reason are judged at the tracked reference time; Rollout.sim_time_s keeps each
+            frame's simulation time, and the error against the reference at simulation time
+            (Rollout.error_sim_time_mm), the clock's lag, lead and mean rate are reported beside
+            it (emosim.evaluate.report.clock_summary, `emosim track --json`).
+            Measured on the 28 Bandai walks (17 within the bounds with the clock off; "at sim
+            time": also within the error bounds against the reference at simulation time):
+            gain 2, faster only: 15 (forwards proud completes at 41 mm root-relative; back angry
+            and back not-confident fall); gain 2, phase_slow_rate 0.3 and phase_max_rate 0.3: 17
+            (16 at sim time; forwards happy completes, lag up to 0.125 s, 33.5 / 20.2 mm, but
+            151 / 67 mm at simulation time; back angry falls at 239 of 256 frames, its clock at
+            the 0.3 s lead cap); gain 2, slower only (phase_max_rate 0, phase_slow_rate 0.3): 16
+            (forwards happy completes; left happy and left not-confident fall).
+        phase_slow_rate: how much slower than real time the clock may run (0: never slower; < 1).
+        phase_wait_landing: while a foot the schedule has down does not touch yet (a late landing),
+            the clock runs at its slowest rate, 1 - phase_slow_rate (which must be > 0), so the
+            reference waits for the foot. Measured (phase_slow_rate 0.3, no phase_gain): WAIT.
         late_depth_m: a foot the schedule has down that does not touch yet (a late landing) is
             aimed this far below its reference height, so it reaches the floor in finite time
             (a PD target on the floor is approached ever more slowly: landings 0.1-0.2 s late
             are seen on the Bandai walks). Measured: 0.01 / 0.02 / 0.04 m give 15 / 16 / 14 of
             28 Bandai walks within the bounds, against 17 with it off.
+        landing_speed_mps: a foot the schedule has down that does not touch yet comes down at least
+            as fast as a velocity servo at this touch-down speed asks (the lower of its vertical
+            acceleration and the floor-height target's; 0: off). Measured: LAND.
         sensed_landing: a swing foot whose box touches the floor (a corner within touch_m) after
             `sensed_phase` of its scheduled swing is landed at once, before the schedule says so:
             its touching corners carry force, the rest of that box's sole is pulled down, and the
@@ -148,6 +171,7 @@ class BalanceConfig:
     stance_speed_mps: float = 0.75
     release_height_m: float = 0.008
     release_lead_s: float = 0.0
+    stance_gap_s: float = 0.0
     late_depth_m: float = 0.0
     phase_gain: float = 0.0
     phase_max_rate: float = 0.3

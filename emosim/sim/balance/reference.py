@@ -184,6 +184,8 @@ class ControlReference:
             # push-off the speed rule let go too early (a walk has no flight): those boxes bear weight.
             gap = ~self.stance.any(axis=1) & self.corner_down.any(axis=(1, 2))
             self.stance[gap] = self.corner_down[gap].any(axis=2)
+        if config.stance_gap_s > 0:
+            self._bridge_gaps(int(round(config.stance_gap_s * self.fps)))
         self.swing_phase = np.stack([_runs_phase(self.stance[:, 2 * s] | self.stance[:, 2 * s + 1]) for s in range(2)], axis=1)
         self.com_reference = self.com.copy()
         if config.com_plan:
@@ -193,6 +195,23 @@ class ControlReference:
             self.com_vel = np.gradient(self.com, dt, axis=0)
             self.com_acc = np.gradient(self.com_vel, dt, axis=0)
         self._pack()
+
+    def _bridge_gaps(self, n: int) -> None:
+        """A box let go for fewer than n frames between two stances (a heel the reference lifts a few
+        mm mid-stance) stays in stance through the gap, on the corners it had down just before."""
+        for b in range(4):
+            s, k, T = self.stance[:, b], 0, self.T
+            while k < T:
+                if s[k]:
+                    k += 1
+                    continue
+                e = k
+                while e < T and not s[e]:
+                    e += 1
+                if 0 < k and e < T and e - k < n:
+                    s[k:e] = True
+                    self.corner_down[k:e, b] = self.corner_down[k - 1, b]
+                k = e
 
     def _pack(self) -> None:
         """One (T, D) array of every interpolated quantity, so a control step interpolates once."""

@@ -294,9 +294,10 @@ class SwingFootTask:
         lin = (s[self.body + ".lin_acc"] + self.kp * (target - d.xpos[b])
                + self.kd * (s[self.body + ".lin"] - self._jac.jacp @ qd))
         if not np.isfinite(phase) and self.landing_speed_mps > 0:
-            # Scheduled down but not touching: instead of a height target on the floor (approached ever
-            # more slowly), a velocity servo that brings the foot down at landing_speed_mps until it touches.
-            lin[2] = self.kd * (-self.landing_speed_mps - float(self._jac.jacp[2] @ qd))
+            # Scheduled down but not touching: a height target on the floor is approached ever more
+            # slowly, so the foot comes down at least as fast as a velocity servo at landing_speed_mps
+            # asks (the lower of the two accelerations) until it touches.
+            lin[2] = min(lin[2], self.kd * (-self.landing_speed_mps - float(self._jac.jacp[2] @ qd)))
         err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
         ang = (s[self.body + ".ang_acc"] + self.kp * err
                + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ qd))
