@@ -1,6 +1,7 @@
-"""The balance controller's optional mechanisms (off by default): sensed landing, late-landing
-depth and touch-down speed, capture-point (DCM) feedback and the reference clock (phase
-adaptation ahead and behind, waiting for a landing) with the rollouts it warps. Each test checks the
+"""The balance controller's optional mechanisms: sensed landing, late-landing depth and
+touch-down speed, stance-gap bridging, capture-point (DCM) feedback (all off by default) and
+the reference clock (phase adaptation ahead and behind, on by default; waiting for a landing,
+off) with the rollouts it warps. Each test checks the
 behaviour the option exists for, against the same state without it."""
 
 from __future__ import annotations
@@ -168,11 +169,12 @@ def test_phase_adaptation_runs_the_clock_ahead_while_the_body_leads_and_behind_o
             assert ctl.lead_max_s == 0.0 and ctl.reference_time(t0 + 20 * dt) == pytest.approx(t0 + 20 * dt - 0.005)
         else:
             assert ctl.rate_max == 1.0 and ctl.rate_min == 1.0 and ctl.lag_max_s == 0.0  # never slower than real time
-    assert BalanceController(m, cref, BalanceConfig()).reference_time(0.7) == 0.7  # off by default
+    off = BalanceConfig(phase_gain=0.0, phase_slow_rate=0.0)
+    assert BalanceController(m, cref, off).reference_time(0.7) == 0.7  # off: simulation time
 
 
 def test_the_clock_waits_while_a_scheduled_foot_has_not_landed(motor):
-    cfg = BalanceConfig(phase_wait_landing=True, phase_slow_rate=0.3, phase_max_lead_s=0.3)
+    cfg = BalanceConfig(phase_wait_landing=True, phase_gain=0.0, phase_slow_rate=0.3, phase_max_lead_s=0.3)
     cref = ControlReference(motor, _standing(motor, 120), 120.0, None, cfg)
     dt = 1.0 / cfg.control_hz
     for lift, late in ((0.0, False), (0.01, True)):
@@ -219,7 +221,7 @@ def test_a_warped_rollout_covers_the_whole_reference_and_reports_its_clock(short
     from emosim.sim import TrackConfig, track
     from emosim.sim.rollout import Rollout
 
-    plain = track(short_walk, TrackConfig(mode="balance"))
+    plain = track(short_walk, TrackConfig(mode="balance", balance=BalanceConfig(phase_gain=0.0, phase_slow_rate=0.0)))
     lag = 0.05
     warped = track(short_walk, TrackConfig(mode="balance", balance=BalanceConfig(
         phase_wait_landing=True, phase_gain=2.0, phase_slow_rate=0.3, phase_max_lead_s=lag)))
@@ -262,6 +264,7 @@ def test_option_ranges_are_checked():
     from emosim.errors import ConfigError
 
     for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0),
-                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0), dict(phase_wait_landing=True)):
+                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0),
+                dict(phase_wait_landing=True, phase_slow_rate=0.0)):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             BalanceConfig(**bad)

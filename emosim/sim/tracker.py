@@ -250,7 +250,8 @@ class _Physics:
             self.before_step(s)
             self.step(s)
             steps += 1
-            due = self.clock(steps) >= k / fps - 1e-9 if warped else steps >= record_at[k - 1]
+            # The step whose clock is nearest frame k (as record_at rounds simulation time).
+            due = self.clock(steps) >= k / fps - 0.5 * dt if warped else steps >= record_at[k - 1]
             if k < T and due:
                 if any(d.warning[w].number > 0 for w in _BAD_WARNINGS) or not np.isfinite(d.qpos).all():
                     names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
@@ -458,7 +459,7 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
             reason = f"lost tracking at {lost:.2f} s"
     mass = float(sim_model.body_subtreemass[0])
     sim_time = kp_sim_time = None
-    if physics is not None and getattr(physics, "clock", None) is not None and physics.clock(0) is not None:
+    if physics is not None and physics.clock(0) is not None:
         # A warped reference clock: frame k is the reference at k / fps, reached at simulation time
         # sim_time[k]; the reference at that simulation time (held at its end) is kept beside it.
         sim_time = np.array(physics.sim_times[:K])

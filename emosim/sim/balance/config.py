@@ -73,7 +73,10 @@ class BalanceConfig:
             misses the first frames of a heel strike).
         stance_gap_s: a box let go for less than this between two stances keeps its stance (on the
             corners it had down) through the gap (0: off): mocap heels that rise a few mm mid-stance
-            leave the body on one toe box for 0.05-0.14 s (back happy, five times). Measured: GAP.
+            leave the body on one toe box for 0.05-0.14 s (back happy, five times). Measured (0.15 s):
+            back happy still falls (at 70 of 215 frames, against 69), left sad too (its one 0.03 s
+            gap comes after its fall); no other Bandai walk has a stance gap under 0.25 s, so their
+            schedules are unchanged: 17 of 28 as with it off.
         release_height_m: ... and a corner carries force only while the reference holds it lower
             than this (the heel corners of a foot rolling onto its toes are released, or holding
             them down fights the roll); bridge_flight: a frame where no box would be in stance
@@ -81,7 +84,8 @@ class BalanceConfig:
             (off: on the 28 Bandai walks it completes as many, 17, but not the same ones);
             release_lead_s: so much ahead of the reference (the
             corner unloads before it has to lift).
-        phase_gain: reference phase adaptation (0: off): while the body's centre of mass leads
+        phase_gain: reference phase adaptation (0: off; on by default, see the measured counts
+            below): while the body's centre of mass leads
             the reference's by lead seconds along the reference's path, the reference clock runs
             1 + phase_gain * lead times as fast, at most 1 + phase_max_rate; while it lags (lead
             < 0) it runs slower only with phase_slow_rate > 0, down to 1 - phase_slow_rate. The
@@ -97,16 +101,23 @@ class BalanceConfig:
             it (emosim.evaluate.report.clock_summary, `emosim track --json`).
             Measured on the 28 Bandai walks (17 within the bounds with the clock off; "at sim
             time": also within the error bounds against the reference at simulation time):
-            gain 2, faster only: 15 (forwards proud completes at 41 mm root-relative; back angry
+            gain 2, faster only (last stop, judged at simulation time): 15 (forwards proud completes
+            at 41 mm root-relative; back angry
             and back not-confident fall); gain 2, phase_slow_rate 0.3 and phase_max_rate 0.3: 17
             (16 at sim time; forwards happy completes, lag up to 0.125 s, 33.5 / 20.2 mm, but
             151 / 67 mm at simulation time; back angry falls at 239 of 256 frames, its clock at
             the 0.3 s lead cap); gain 2, slower only (phase_max_rate 0, phase_slow_rate 0.3): 16
-            (forwards happy completes; left happy and left not-confident fall).
+            (forwards happy completes; left happy and left not-confident fall); the default, gain
+            2, phase_slow_rate 0.3, phase_max_rate 0.3, phase_max_lead_s 0.15: 18, none lost
+            (forwards happy completes at 20.2 mm root-relative, its clock up to 0.125 s behind);
+            16 also within the error bounds at simulation time (back angry 52.9 mm and forwards
+            happy 67.1 mm root-relative there). On the 36 synthetic walks and stands: SYNTH.
         phase_slow_rate: how much slower than real time the clock may run (0: never slower; < 1).
         phase_wait_landing: while a foot the schedule has down does not touch yet (a late landing),
             the clock runs at its slowest rate, 1 - phase_slow_rate (which must be > 0), so the
-            reference waits for the foot. Measured (phase_slow_rate 0.3, no phase_gain): WAIT.
+            reference waits for the foot. Measured (phase_slow_rate 0.3, no phase_gain): 15 of 28
+            Bandai walks within the bounds (13 at sim time): left tired completes; back
+            not-confident, right not-confident and forwards tired fall.
         late_depth_m: a foot the schedule has down that does not touch yet (a late landing) is
             aimed this far below its reference height, so it reaches the floor in finite time
             (a PD target on the floor is approached ever more slowly: landings 0.1-0.2 s late
@@ -114,7 +125,10 @@ class BalanceConfig:
             28 Bandai walks within the bounds, against 17 with it off.
         landing_speed_mps: a foot the schedule has down that does not touch yet comes down at least
             as fast as a velocity servo at this touch-down speed asks (the lower of its vertical
-            acceleration and the floor-height target's; 0: off). Measured: LAND.
+            acceleration and the floor-height target's; 0: off). Measured on the 28 Bandai walks:
+            0.1 m/s gives 16 within the bounds (left tired completes; back not-confident and left
+            not-confident fall), 0.2 m/s 13 (back not-confident, left happy, left not-confident and
+            right not-confident fall); a pure velocity servo at 0.2 m/s (no height target) gave 13.
         sensed_landing: a swing foot whose box touches the floor (a corner within touch_m) after
             `sensed_phase` of its scheduled swing is landed at once, before the schedule says so:
             its touching corners carry force, the rest of that box's sole is pulled down, and the
@@ -173,11 +187,11 @@ class BalanceConfig:
     release_lead_s: float = 0.0
     stance_gap_s: float = 0.0
     late_depth_m: float = 0.0
-    phase_gain: float = 0.0
+    phase_gain: float = 2.0
     phase_max_rate: float = 0.3
-    phase_max_lead_s: float = 0.3
+    phase_max_lead_s: float = 0.15
     phase_min_speed_mps: float = 0.1
-    phase_slow_rate: float = 0.0
+    phase_slow_rate: float = 0.3
     phase_wait_landing: bool = False
     landing_speed_mps: float = 0.0
     sensed_landing: bool = False
