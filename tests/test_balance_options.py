@@ -1,7 +1,7 @@
-"""The balance controller's optional mechanisms: sensed landing, late-landing depth and
-touch-down speed, stance-gap bridging, capture-point (DCM) feedback (all off by default) and
-the reference clock (phase adaptation ahead and behind, on by default; waiting for a landing,
-off) with the rollouts it warps. Each test checks the
+"""The balance controller's optional mechanisms (all off by default): sensed landing,
+late-landing depth and touch-down speed, stance-gap bridging, capture-point (DCM) feedback and
+the reference clock (phase adaptation ahead and behind, its return, waiting for a landing)
+with the rollouts it warps. Each test checks the
 behaviour the option exists for, against the same state without it."""
 
 from __future__ import annotations
@@ -190,6 +190,28 @@ def test_the_clock_waits_while_a_scheduled_foot_has_not_landed(motor):
             assert tau == pytest.approx(0.1 + 10 * dt * 0.7)  # started at 0.1, then 0.7 s of reference per second
         else:
             assert ctl.late_steps == 0 and ctl.rate_min == 1.0 and tau == pytest.approx(0.1 + 10 * dt)
+
+
+def test_the_clock_returns_toward_simulation_time_only_with_a_return_rate(motor):
+    cref = ControlReference(motor, _standing(motor, 240), 120.0, None, BalanceConfig())
+    dt = 1.0 / BalanceConfig().control_hz
+    lifted = motor.qpos0.copy()
+    lifted[2] += 0.01
+    lag = {}
+    for ret in (0.0, 2.0):
+        cfg = BalanceConfig(phase_wait_landing=True, phase_gain=0.0, phase_slow_rate=0.3, phase_return_rate=ret)
+        ctl = BalanceController(motor, cref, cfg)
+        t = 0.1
+        for q in (lifted, motor.qpos0):  # 0.1 s of a late landing (the clock falls behind), then on the floor
+            data = _state(motor, q)
+            for _ in range(50):
+                ctl.compute(data, t)
+                t += dt
+            lag.setdefault(ret, []).append(t - ctl.reference_time(t))
+    assert lag[0.0][0] == pytest.approx(0.3 * 50 * dt, rel=0.05)  # 0.7x for 0.1 s: 0.03 s behind
+    assert lag[0.0][1] == pytest.approx(lag[0.0][0])  # landed: real time again, the lag stays
+    assert lag[2.0][0] == pytest.approx(lag[0.0][0])  # waiting for a landing comes first
+    assert 0 < lag[2.0][1] < 0.85 * lag[2.0][0]  # and shrinks it once the foot is down
 
 
 def test_a_late_foot_comes_down_at_least_at_the_landing_speed(motor):

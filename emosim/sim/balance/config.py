@@ -84,8 +84,7 @@ class BalanceConfig:
             (off: on the 28 Bandai walks it completes as many, 17, but not the same ones);
             release_lead_s: so much ahead of the reference (the
             corner unloads before it has to lift).
-        phase_gain: reference phase adaptation (0: off; on by default, see the measured counts
-            below): while the body's centre of mass leads
+        phase_gain: reference phase adaptation (0: off): while the body's centre of mass leads
             the reference's by lead seconds along the reference's path, the reference clock runs
             1 + phase_gain * lead times as fast, at most 1 + phase_max_rate; while it lags (lead
             < 0) it runs slower only with phase_slow_rate > 0, down to 1 - phase_slow_rate. The
@@ -102,17 +101,29 @@ class BalanceConfig:
             Measured on the 28 Bandai walks (17 within the bounds with the clock off; "at sim
             time": also within the error bounds against the reference at simulation time):
             gain 2, faster only (last stop, judged at simulation time): 15 (forwards proud completes
-            at 41 mm root-relative; back angry
-            and back not-confident fall); gain 2, phase_slow_rate 0.3 and phase_max_rate 0.3: 17
-            (16 at sim time; forwards happy completes, lag up to 0.125 s, 33.5 / 20.2 mm, but
+            at 41 mm root-relative; back angry and back not-confident fall); gain 2,
+            phase_slow_rate 0.3 and phase_max_rate 0.3: 17 (16 at sim time; forwards happy
+            completes, lag up to 0.125 s, 33.5 / 20.2 mm, but
             151 / 67 mm at simulation time; back angry falls at 239 of 256 frames, its clock at
             the 0.3 s lead cap); gain 2, slower only (phase_max_rate 0, phase_slow_rate 0.3): 16
-            (forwards happy completes; left happy and left not-confident fall); the default, gain
-            2, phase_slow_rate 0.3, phase_max_rate 0.3, phase_max_lead_s 0.15: 18, none lost
-            (forwards happy completes at 20.2 mm root-relative, its clock up to 0.125 s behind);
-            16 also within the error bounds at simulation time (back angry 52.9 mm and forwards
-            happy 67.1 mm root-relative there). On the 36 synthetic walks and stands: SYNTH.
+            (forwards happy completes; left happy and left not-confident fall); gain 2,
+            phase_slow_rate 0.3, phase_max_rate 0.3, phase_max_lead_s 0.15: 18, none lost
+            (forwards happy completes at 20.2 mm root-relative, its clock up to 0.125 s behind),
+            but only 16 within the error bounds at simulation time (back angry 52.9 mm and
+            forwards happy 67.1 mm root-relative there), and on the 36 synthetic clips 36 at the
+            tracked time but 19 at simulation time (the walks' clocks drift to the 0.15 s cap:
+            see phase_return_rate); the same with phase_return_rate 1.0: 17, 17 at simulation
+            time (forwards happy completes, left not-confident falls at 155 of 242 frames); with
+            0.3: 17, 15 at simulation time (left happy loses tracking). So the clock stays off:
+            its one gain holds only when the errors are taken after the time warp.
         phase_slow_rate: how much slower than real time the clock may run (0: never slower; < 1).
+        phase_return_rate: the clock's rate is lowered by this (1/s) times its lead over simulation
+            time (raised while it lags), so a warp follows a disturbance and then returns instead of
+            integrating a small lasting lead: without it the 10 s synthetic walks run the clock
+            steadily ahead (the body walks ~2 % faster than its reference) to the 0.15 s cap, where
+            they are 90-208 mm off the reference at simulation time (17 of 18 walks outside the
+            bounds there) though 16-38 mm off at the tracked time. With 1.0 the synthetic neutral
+            and anger s1 walks lead by at most 0.04 s (55 / 75 mm at simulation time).
         phase_wait_landing: while a foot the schedule has down does not touch yet (a late landing),
             the clock runs at its slowest rate, 1 - phase_slow_rate (which must be > 0), so the
             reference waits for the foot. Measured (phase_slow_rate 0.3, no phase_gain): 15 of 28
@@ -187,11 +198,12 @@ class BalanceConfig:
     release_lead_s: float = 0.0
     stance_gap_s: float = 0.0
     late_depth_m: float = 0.0
-    phase_gain: float = 2.0
+    phase_gain: float = 0.0
     phase_max_rate: float = 0.3
-    phase_max_lead_s: float = 0.15
+    phase_max_lead_s: float = 0.3
     phase_min_speed_mps: float = 0.1
-    phase_slow_rate: float = 0.3
+    phase_slow_rate: float = 0.0
+    phase_return_rate: float = 0.0
     phase_wait_landing: bool = False
     landing_speed_mps: float = 0.0
     sensed_landing: bool = False

@@ -221,6 +221,9 @@ class BalanceController:
         if c.phase_gain > 0 and speed >= c.phase_min_speed_mps:
             lead_s = float((ctx.com[:2] - ctx.s["com"][:2]) @ v) / speed**2
             rate = 1.0 + c.phase_gain * lead_s
+        if self._clock is not None and c.phase_return_rate > 0:
+            # Back toward simulation time: the warp follows a disturbance, not a small lasting bias.
+            rate -= c.phase_return_rate * (self._clock[1] - self._clock[0])
         if c.phase_wait_landing:
             stance = self.ref.stance[ctx.frame]
             late = [(stance[2 * f] or stance[2 * f + 1]) and not ctx.feet_down[f] for f in range(2)]
