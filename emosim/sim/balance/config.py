@@ -114,7 +114,8 @@ class BalanceConfig:
             tracked time but 19 at simulation time (the walks' clocks drift to the 0.15 s cap:
             see phase_return_rate); the same with phase_return_rate 1.0: 17, 17 at simulation
             time (forwards happy completes, left not-confident falls at 155 of 242 frames); with
-            0.3: 17, 15 at simulation time (left happy loses tracking). So the clock stays off:
+            0.5: 16, 16 (left happy and left not-confident fall); with 0.3: 17, 15 at simulation
+            time (left happy loses tracking). So the clock stays off:
             its one gain holds only when the errors are taken after the time warp.
         phase_slow_rate: how much slower than real time the clock may run (0: never slower; < 1).
         phase_return_rate: the clock's rate is lowered by this (1/s) times its lead over simulation
