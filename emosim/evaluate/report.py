@@ -38,7 +38,7 @@ from emosim.sim import Rollout, TrackConfig, track_arrays
 from emosim.sim.tracker import model_and_spec, same_humanoid
 
 __all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_arrays", "report_reference",
-           "report_markdown", "rollout_summary", "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
+           "report_markdown", "rollout_summary", "clock_summary", "reference_feasibility_summary", "write_reports", "HEADLINE_KEYS"]
 
 #: The rows the markdown table puts first: can the humanoid do it, and how much help does it need?
 HEADLINE_KEYS: tuple[str, ...] = (
@@ -102,6 +102,26 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
         "qp_failures": int(roll.qp_failures),
         "realtime_factor": float(roll.realtime_factor),
         "wall_time_s": float(roll.wall_time_s),
+    }
+
+
+def clock_summary(roll: Rollout) -> dict[str, float]:
+    """The reference clock of a rollout (`emosim track --json` adds these to rollout_summary's keys).
+
+    A balance controller with a warped clock (BalanceConfig.phase_gain / phase_wait_landing)
+    tracks the reference at a time that may lead or lag simulation time; rollout_summary's
+    errors and stop reason are then judged at the tracked reference time. Keys:
+    clock_lag_max_s, clock_lead_max_s (how far the clock fell behind / ran ahead), clock_warp_mean
+    (reference s per simulated s), and the errors against the reference at simulation time,
+    mpjpe_sim_time_mm and mpjpe_root_relative_sim_time_mm; unwarped: 0, 0, 1 and the same errors.
+    """
+    lag = roll.clock_lag_s()
+    return {
+        "clock_lag_max_s": float(max(0.0, lag.max())),
+        "clock_lead_max_s": float(max(0.0, -lag.min())),
+        "clock_warp_mean": roll.clock_warp_mean(),
+        "mpjpe_sim_time_mm": float(roll.error_sim_time_mm().mean()),
+        "mpjpe_root_relative_sim_time_mm": float(roll.error_sim_time_mm(True).mean()),
     }
 
 

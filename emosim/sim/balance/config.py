@@ -71,6 +71,12 @@ class BalanceConfig:
             scheduled down when its lowest reference corner is within stance_height_m of the
             floor and its foot moves slower than stance_speed_mps (mocap stance detection
             misses the first frames of a heel strike).
+        stance_gap_s: a box let go for less than this between two stances keeps its stance (on the
+            corners it had down) through the gap (0: off): mocap heels that rise a few mm mid-stance
+            leave the body on one toe box for 0.05-0.14 s (back happy, five times). Measured (0.15 s):
+            back happy still falls (at 70 of 215 frames, against 69), left sad too (its one 0.03 s
+            gap comes after its fall); no other Bandai walk has a stance gap under 0.25 s, so their
+            schedules are unchanged: 17 of 28 as with it off.
         release_height_m: ... and a corner carries force only while the reference holds it lower
             than this (the heel corners of a foot rolling onto its toes are released, or holding
             them down fights the roll); bridge_flight: a frame where no box would be in stance
@@ -80,18 +86,61 @@ class BalanceConfig:
             corner unloads before it has to lift).
         phase_gain: reference phase adaptation (0: off): while the body's centre of mass leads
             the reference's by lead seconds along the reference's path, the reference clock runs
-            1 + phase_gain * lead times as fast, never slower than real time, at most
-            1 + phase_max_rate, and at most phase_max_lead_s ahead of simulation time (below
-            phase_min_speed_mps of reference speed it does not move ahead). Past the
-            reference's end the last pose is held at rest. Rollouts are still judged
-            against the reference at simulation time. Measured (gain 2): 15 of 28 Bandai walks
-            within the bounds (forwards proud completes, root-relative 41 mm; back angry and
-            back not-confident fall), lead up to the 0.3 s cap on the walks that fall.
+            1 + phase_gain * lead times as fast, at most 1 + phase_max_rate; while it lags (lead
+            < 0) it runs slower only with phase_slow_rate > 0, down to 1 - phase_slow_rate. The
+            clock stays within phase_max_lead_s of simulation time, ahead or behind (below
+            phase_min_speed_mps of reference speed the lead is not measured). Past the
+            reference's end the last pose is held at rest.
+            How a warped rollout is judged: frame k is recorded when the clock reaches the
+            reference's frame k, so the rollout covers the whole reference (it takes up to
+            phase_max_lead_s more or less simulation time), and its errors, tracking rule and
+            stop reason are judged at the tracked reference time; Rollout.sim_time_s keeps each
+            frame's simulation time, and the error against the reference at simulation time
+            (Rollout.error_sim_time_mm), the clock's lag, lead and mean rate are reported beside
+            it (emosim.evaluate.report.clock_summary, `emosim track --json`).
+            Measured on the 28 Bandai walks (17 within the bounds with the clock off; "at sim
+            time": also within the error bounds against the reference at simulation time):
+            gain 2, faster only (last stop, judged at simulation time): 15 (forwards proud completes
+            at 41 mm root-relative; back angry and back not-confident fall); gain 2,
+            phase_slow_rate 0.3 and phase_max_rate 0.3: 17 (16 at sim time; forwards happy
+            completes, lag up to 0.125 s, 33.5 / 20.2 mm, but
+            151 / 67 mm at simulation time; back angry falls at 239 of 256 frames, its clock at
+            the 0.3 s lead cap); gain 2, slower only (phase_max_rate 0, phase_slow_rate 0.3): 16
+            (forwards happy completes; left happy and left not-confident fall); gain 2,
+            phase_slow_rate 0.3, phase_max_rate 0.3, phase_max_lead_s 0.15: 18, none lost
+            (forwards happy completes at 20.2 mm root-relative, its clock up to 0.125 s behind),
+            but only 16 within the error bounds at simulation time (back angry 52.9 mm and
+            forwards happy 67.1 mm root-relative there), and on the 36 synthetic clips 36 at the
+            tracked time but 19 at simulation time (the walks' clocks drift to the 0.15 s cap:
+            see phase_return_rate); the same with phase_return_rate 1.0: 17, 17 at simulation
+            time (forwards happy completes, left not-confident falls at 155 of 242 frames); with
+            0.5: 16, 16 (left happy and left not-confident fall); with 0.3: 17, 15 at simulation
+            time (left happy loses tracking). So the clock stays off:
+            its one gain holds only when the errors are taken after the time warp.
+        phase_slow_rate: how much slower than real time the clock may run (0: never slower; < 1).
+        phase_return_rate: the clock's rate is lowered by this (1/s) times its lead over simulation
+            time (raised while it lags), so a warp follows a disturbance and then returns instead of
+            integrating a small lasting lead: without it the 10 s synthetic walks run the clock
+            steadily ahead (the body walks ~2 % faster than its reference) to the 0.15 s cap, where
+            they are 90-208 mm off the reference at simulation time (17 of 18 walks outside the
+            bounds there) though 16-38 mm off at the tracked time. With 1.0 the synthetic neutral
+            and anger s1 walks lead by at most 0.04 s (55 / 75 mm at simulation time).
+        phase_wait_landing: while a foot the schedule has down does not touch yet (a late landing),
+            the clock runs at its slowest rate, 1 - phase_slow_rate (which must be > 0), so the
+            reference waits for the foot. Measured (phase_slow_rate 0.3, no phase_gain): 15 of 28
+            Bandai walks within the bounds (13 at sim time): left tired completes; back
+            not-confident, right not-confident and forwards tired fall.
         late_depth_m: a foot the schedule has down that does not touch yet (a late landing) is
             aimed this far below its reference height, so it reaches the floor in finite time
             (a PD target on the floor is approached ever more slowly: landings 0.1-0.2 s late
             are seen on the Bandai walks). Measured: 0.01 / 0.02 / 0.04 m give 15 / 16 / 14 of
             28 Bandai walks within the bounds, against 17 with it off.
+        landing_speed_mps: a foot the schedule has down that does not touch yet comes down at least
+            as fast as a velocity servo at this touch-down speed asks (the lower of its vertical
+            acceleration and the floor-height target's; 0: off). Measured on the 28 Bandai walks:
+            0.1 m/s gives 16 within the bounds (left tired completes; back not-confident and left
+            not-confident fall), 0.2 m/s 13 (back not-confident, left happy, left not-confident and
+            right not-confident fall); a pure velocity servo at 0.2 m/s (no height target) gave 13.
         sensed_landing: a swing foot whose box touches the floor (a corner within touch_m) after
             `sensed_phase` of its scheduled swing is landed at once, before the schedule says so:
             its touching corners carry force, the rest of that box's sole is pulled down, and the
@@ -148,11 +197,16 @@ class BalanceConfig:
     stance_speed_mps: float = 0.75
     release_height_m: float = 0.008
     release_lead_s: float = 0.0
+    stance_gap_s: float = 0.0
     late_depth_m: float = 0.0
     phase_gain: float = 0.0
     phase_max_rate: float = 0.3
     phase_max_lead_s: float = 0.3
     phase_min_speed_mps: float = 0.1
+    phase_slow_rate: float = 0.0
+    phase_return_rate: float = 0.0
+    phase_wait_landing: bool = False
+    landing_speed_mps: float = 0.0
     sensed_landing: bool = False
     sensed_phase: float = 0.6
     clearance_m: float = 0.04
@@ -170,6 +224,11 @@ class BalanceConfig:
             raise ConfigError("BalanceConfig: control_hz, cutoff_hz and resample_hz must be > 0")
         if self.phase_max_rate > 1:
             raise ConfigError(f"BalanceConfig.phase_max_rate = {self.phase_max_rate!r}: expected at most 1 (twice real time)")
+        if self.phase_slow_rate >= 1:
+            raise ConfigError(f"BalanceConfig.phase_slow_rate = {self.phase_slow_rate!r}: expected less than 1 (a clock that stops)")
+        if self.phase_wait_landing and self.phase_slow_rate <= 0:
+            raise ConfigError("BalanceConfig.phase_wait_landing = True needs phase_slow_rate > 0: the rate the clock "
+                              "runs at while a landing is late")
         if self.sensed_phase > 1:
             raise ConfigError(f"BalanceConfig.sensed_phase = {self.sensed_phase!r}: expected a swing phase in [0, 1]")
         if not 0 < self.mu <= 2:
