@@ -5,17 +5,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from emosim.model.bayes_studies import bandai_study, synthetic_study
+from emosim.constants import EMOTIONS
+from emosim.data.synth import synth_kinect_clip
+from emosim.model.bayes_filter import calibrate_stream
+from emosim.model.bayes_studies import _posteriors, bandai_study, synthetic_study
 from emosim.model.calibration import calibration
 from emosim.model.config import fast
+from emosim.model.posterior import fit_temperature
 
 TINY = fast().with_(hidden=8, epochs=3, interval_prior=0.0, max_iterations=5, window=30)
 
 
 @pytest.mark.slow
 def test_synthetic_study_scores_unseen_takes_with_validation_fitted_temperatures():
-    rep, model = synthetic_study("upper", seed=0, preset=TINY, validation_takes=(2,), test_takes=(3,),
-                                 duration_s=1.5, streams=True)
+    rep, model = synthetic_study("upper", seed=0, preset=TINY, validation_takes=(2, 4), test_takes=(3,),
+                                 duration_s=1.5, streams=True, stream_validation_takes=(4,))
     test = rep["test"]
     y = np.array([model.emotion_names.index(t) for t in rep["truth"]])
     for key in ("centroid", "region", "baseline_distance_softmax"):
@@ -29,6 +33,23 @@ def test_synthetic_study_scores_unseen_takes_with_validation_fitted_temperatures
     assert rep["prior_check"]["max_abs_error"] < 1e-9 and rep["prior_check"]["max_log_odds_error"] < 1e-6
     s = rep["streams"]
     assert s["n_pairs"] == 20 and 0 <= s["map_within"] <= 20 and len(s["kept"]["posterior"]) == s["pairs"][0]["frames"]
+    # the whole-take temperature reads every validation take, the stream temperature only its own
+    assert rep["validation_takes"] == [2, 4] and rep["stream_validation_takes"] == [4]
+    va = [synth_kinect_clip(e, "stand", subject="s2", take=k, duration_s=1.5) for e in EMOTIONS for k in (2, 4)]
+    yv = np.array([model.emotion_names.index(c.emotion) for c in va])
+    raw = _posteriors(model, va)["centroid"].raw_log_likelihood
+    assert test["centroid"]["temperature"] == pytest.approx(fit_temperature(raw, yv))
+    again = calibrate_stream(model, [c for c in va if c.take == 4])
+    assert rep["stream_temperature"] == pytest.approx(again.likelihood.stream_temperature)
+
+
+def test_synthetic_study_refuses_a_take_in_two_roles():
+    from emosim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"take\(s\) \[3\] in both the validation and the test takes"):
+        synthetic_study("upper", validation_takes=(2, 3), test_takes=(3, 4))
+    with pytest.raises(ConfigError, match="stream_validation_takes \\[4\\]"):
+        synthetic_study("upper", validation_takes=(2, 3), test_takes=(4,), stream_validation_takes=(4,))
 
 
 @pytest.mark.slow

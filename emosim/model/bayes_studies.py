@@ -2,9 +2,11 @@
 
 * `synthetic_study`: Case 1 (26-joint walk, stand) or Case 2 (9-joint
   upper body) on the synthetic performer: train on takes 0-1, fit the
-  temperature (and the PB-distance softmax baseline's scale) on takes 2-3,
-  score unseen takes 4-9: PB-nearest accuracy beside the posterior's MAP
-  accuracy, ECE, Brier and NLL, for both `pb_mode`s.
+  temperature (and the PB-distance softmax baseline's scale) on the
+  validation takes 2-3 and 10-19 (`VALIDATION_TAKES`), score unseen takes
+  4-9: PB-nearest accuracy beside the posterior's MAP accuracy, ECE, Brier
+  and NLL, for both `pb_mode`s. The stream temperature reads the
+  stitched streams of validation takes 2 and 3 only (20 streams a take).
 * `bandai_study`: leave one content out (or, `holdout="take"`, one take
   out) over the Bandai walks (each content's walk of an emotion is that
   emotion's one take there); the
@@ -50,10 +52,17 @@ from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
 __all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study", "prior_check", "score_posteriors",
-           "SWITCH_WITHIN_S", "HOLDOUTS"]
+           "SWITCH_WITHIN_S", "HOLDOUTS", "VALIDATION_TAKES"]
 
 #: The switching figure's deadline (seconds after the true change).
 SWITCH_WITHIN_S = SWITCH_DEADLINE_S
+
+#: The synthetic study's validation takes (the whole-take temperature and the
+#: baseline's scale are fitted on them; never the test takes 4-9). Takes 2-3
+#: alone gave 10 clips: one misread clip among them set the temperature (stand,
+#: seed 0: T 8072 with validation accuracy 0.9, and every unseen take's
+#: posterior flattened to ECE 0.061); takes 10-19 are drawn like any other.
+VALIDATION_TAKES = (2, 3) + tuple(range(10, 20))
 
 
 def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) -> dict:
@@ -158,20 +167,33 @@ def _scores(raw: dict[str, EmotionPosterior], distances: np.ndarray, y: np.ndarr
 
 
 def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, train_takes: Sequence[int] = (0, 1),
-                    validation_takes: Sequence[int] = (2, 3), test_takes: Sequence[int] = tuple(range(4, 10)),
+                    validation_takes: Sequence[int] = VALIDATION_TAKES, test_takes: Sequence[int] = tuple(range(4, 10)),
                     subject: str = "s2", duration_s: float = 5.0, streams: bool = True,
-                    progress: bool = False, models: str | os.PathLike | None = None) -> tuple[dict, TrainedRNNPB]:
+                    progress: bool = False, models: str | os.PathLike | None = None,
+                    stream_validation_takes: Sequence[int] | None = None) -> tuple[dict, TrainedRNNPB]:
     """Eq. 1 on unseen synthetic takes; case "walk" / "stand" (Case 1, 26 joints) or "upper" (Case 2, Kinect).
 
     `duration_s`: length of every take (a stream is two of them). `models`: a
     folder caching the trained network (`<case>_s<seed>.pt`): read when it is
     there and was trained on the same preset, takes and subject, else trained
-    and written, so that runs comparing readings share one network. Returns (report, model).
+    and written, so that runs comparing readings share one network.
+    `stream_validation_takes`: the validation takes whose stitched pairs fit
+    the stream temperature (default: the first two validation takes; the
+    per-frame NLL fit beside it reads the first). Train, validation and test
+    takes must not share a take. Returns (report, model).
     """
     from emosim.data.synth import synth_clip, synth_kinect_clip
 
     if case not in ("walk", "stand", "upper"):
         raise DataError(f"unknown case {case!r}; expected walk, stand or upper")
+    sets = {"train": set(train_takes), "validation": set(validation_takes), "test": set(test_takes)}
+    for (na, a), (nb, b) in itertools.combinations(sets.items(), 2):
+        if a & b:
+            raise ConfigError(f"synthetic_study: take(s) {sorted(a & b)} in both the {na} and the {nb} takes")
+    stream_takes = tuple(validation_takes[:2] if stream_validation_takes is None else stream_validation_takes)
+    if not set(stream_takes) <= sets["validation"]:
+        raise ConfigError(f"synthetic_study: stream_validation_takes {list(stream_takes)}: expected validation "
+                          f"takes (one of {sorted(sets['validation'])})")
     behaviour, view = ("stand", "upper") if case == "upper" else (case, "full")
     make = synth_kinect_clip if view == "upper" else synth_clip
     clips = lambda takes: [make(e, behaviour, subject=subject, take=k, duration_s=duration_s)  # noqa: E731
@@ -188,7 +210,8 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     tau = fit_distance_scale(rec_v.distances, yv)
     raw_t = _posteriors(model, te)
     report = {"case": case, "seed": seed, "preset": preset.name, "train_takes": list(train_takes),
-              "validation_takes": list(validation_takes), "test_takes": list(test_takes),
+              "validation_takes": list(validation_takes), "stream_validation_takes": list(stream_takes),
+              "test_takes": list(test_takes),
               "train_seconds": train_seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
                                                                    for m, p in raw_v.items()},
               "test": _scores(raw_t, rec_t.distances, yt, temps, tau, rec_t.labels, names),
@@ -198,9 +221,10 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     if streams:
         by_emotion = {c.emotion: c for c in te if c.take == test_takes[0]}
         # the former fit (per-frame NLL on the first validation take's streams), beside the default on the same network
-        nll = calibrate_stream(model, [c for c in va if c.take == validation_takes[0]], objective="nll")
+        nll = calibrate_stream(model, [c for c in va if c.take == stream_takes[0]], objective="nll")
         report["streams_nll"] = stream_report(nll, by_emotion, pb_lag=False)
-        model = calibrate_stream(model, va)  # stitched validation takes; the report's streams are test takes
+        # stitched validation takes; the report's streams are test takes
+        model = calibrate_stream(model, [c for c in va if c.take in stream_takes])
         report["stream_temperature"] = model.likelihood.stream_temperature
         report["streams"] = stream_report(model, by_emotion)
     return report, model
