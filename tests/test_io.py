@@ -131,7 +131,11 @@ def test_sigterm_mid_write_leaves_no_temporary(tmp_path, script, name):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(f".{name}.")]  # the temporary exists now
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=30) == -signal.SIGTERM  # the default action still happens after the clean-up
-    time.sleep(0.5)  # an encoder child (ffmpeg) may still be closing its output
+    # An encoder child (ffmpeg) may still be closing its output: wait for it (up to 10 s, so a
+    # loaded machine does not fail the test), then nothing may be left.
+    deadline = time.monotonic() + 10.0
+    while list(tmp_path.iterdir()) and time.monotonic() < deadline:
+        time.sleep(0.1)
     assert list(tmp_path.iterdir()) == []
 
 
