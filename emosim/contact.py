@@ -54,18 +54,21 @@ def keypoint_contacts(points_m: np.ndarray, fps: float, height_tol_m: float = 0.
     return contact
 
 
+def true_runs(col: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of True in a (T,) bool array as (start, end) frame pairs, end exclusive."""
+    edges = np.diff(np.concatenate([[0], np.asarray(col, dtype=np.int8), [0]]))
+    return [(int(s), int(e)) for s, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))]
+
+
 def drop_short_runs(flags: np.ndarray, min_frames: int) -> np.ndarray:
     """Clear runs of True shorter than `min_frames` in each column of a (T, K) bool array."""
     out = np.array(flags, dtype=bool)
     if min_frames <= 1:
         return out
     for k in range(out.shape[1]):
-        col = out[:, k]
-        edges = np.diff(np.concatenate([[0], col.astype(np.int8), [0]]))
-        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        for s, e in zip(starts, ends):
+        for s, e in true_runs(out[:, k]):
             if e - s < min_frames:
-                col[s:e] = False
+                out[s:e, k] = False
     return out
 
 

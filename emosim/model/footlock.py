@@ -33,7 +33,7 @@ import dataclasses
 import numpy as np
 
 from emosim.constants import BONES, FOOT_INDICES, JOINT_INDEX
-from emosim.contact import drop_short_runs
+from emosim.contact import drop_short_runs, true_runs
 from emosim.data.clip import Clip
 from emosim.data.metrics import STANCE_MIN_S
 from emosim.data.skeleton import heading_vectors
@@ -144,7 +144,7 @@ def stance_flags(values: np.ndarray, fps: float, config: FootLockConfig = FootLo
     flags = drop_short_runs(flags, max(1, _frames(config.min_stance_s, fps)))
     bridge = _frames(config.bridge_s, fps)
     if bridge > 0 and flags.any():
-        for s, e in _runs(~flags.any(axis=1)):
+        for s, e in true_runs(~flags.any(axis=1)):
             if s == 0:  # the clip does not begin in flight: the first feet down were down before
                 flags[:e] |= flags[e]
             elif e == len(flags):  # ... nor end in it
@@ -152,11 +152,6 @@ def stance_flags(values: np.ndarray, fps: float, config: FootLockConfig = FootLo
             elif e - s <= bridge:
                 flags[s:e] |= flags[s - 1]
     return flags
-
-
-def _runs(col: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.diff(np.concatenate([[0], col.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -193,7 +188,7 @@ def _locks(points: np.ndarray, flags: np.ndarray, floor: np.ndarray) -> list[tup
     """Per point, its stance runs and where each is locked: the run's mean position, at the point's floor."""
     out = []
     for p in range(points.shape[1]):
-        runs = _runs(flags[:, p])
+        runs = true_runs(flags[:, p])
         locks = np.array([[*points[s:e, p, :2].mean(axis=0), floor[p]] for s, e in runs]).reshape(-1, 3)
         out.append((runs, locks))
     return out

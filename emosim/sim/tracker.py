@@ -252,7 +252,7 @@ class _Physics:
             steps += 1
             # The step whose clock is nearest frame k (as record_at rounds simulation time).
             due = self.clock(steps) >= k / fps - 0.5 * dt if warped else steps >= record_at[k - 1]
-            if k < T and due:
+            if due:
                 if any(d.warning[w].number > 0 for w in _BAD_WARNINGS) or not np.isfinite(d.qpos).all():
                     names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
                     reason = f"diverged at {k / fps:.3f} s: " + (", ".join(names) if names else "non-finite state")
@@ -463,11 +463,8 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         # A warped reference clock: frame k is the reference at k / fps, reached at simulation time
         # sim_time[k]; the reference at that simulation time (held at its end) is kept beside it.
         sim_time = np.array(physics.sim_times[:K])
-        full = reference_keypoints(sim_model, qpos_ref)
-        u = np.clip(sim_time * fps, 0.0, qpos_ref.shape[0] - 1)
-        i = np.minimum(u.astype(int), qpos_ref.shape[0] - 2)
-        w = (u - i)[:, None, None]
-        kp_sim_time = (1.0 - w) * full[i] + w * full[i + 1]
+        at_sim_time = interpolate_qpos(sim_model, qpos_ref, np.clip(sim_time * fps, 0.0, qpos_ref.shape[0] - 1))
+        kp_sim_time = reference_keypoints(sim_model, at_sim_time)
     return Rollout(
         mode=config.mode,
         fps=float(fps),

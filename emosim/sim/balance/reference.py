@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_ROOT_BODY
+from emosim.contact import true_runs
 from emosim.errors import ShapeError
 from emosim.humanoid import finite_difference_qvel
 from emosim.sim.balance.config import BalanceConfig
@@ -61,16 +62,8 @@ def _lowpass(qpos: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
 def _runs_phase(down: np.ndarray) -> np.ndarray:
     """(T,) swing phase in (0, 1) over each run of False in `down`; NaN where down."""
     phase = np.full(down.shape[0], np.nan)
-    k, T = 0, down.shape[0]
-    while k < T:
-        if down[k]:
-            k += 1
-            continue
-        e = k
-        while e < T and not down[e]:
-            e += 1
+    for k, e in true_runs(~np.asarray(down, dtype=bool)):
         phase[k:e] = (np.arange(e - k) + 1.0) / (e - k + 1.0)
-        k = e
     return phase
 
 
@@ -200,18 +193,10 @@ class ControlReference:
         """A box let go for fewer than n frames between two stances (a heel the reference lifts a few
         mm mid-stance) stays in stance through the gap, on the corners it had down just before."""
         for b in range(4):
-            s, k, T = self.stance[:, b], 0, self.T
-            while k < T:
-                if s[k]:
-                    k += 1
-                    continue
-                e = k
-                while e < T and not s[e]:
-                    e += 1
-                if 0 < k and e < T and e - k < n:
-                    s[k:e] = True
+            for k, e in true_runs(~self.stance[:, b]):
+                if 0 < k and e < self.T and e - k < n:
+                    self.stance[k:e, b] = True
                     self.corner_down[k:e, b] = self.corner_down[k - 1, b]
-                k = e
 
     def _pack(self) -> None:
         """One (T, D) array of every interpolated quantity, so a control step interpolates once."""
