@@ -12,7 +12,7 @@ from emosim.data.metrics import stance_contacts
 from emosim.data.skeleton import bone_lengths
 from emosim.data.synth import synth_clip
 from emosim.errors import ConfigError, ShapeError
-from emosim.model.footlock import FootLockConfig, lock_feet, stance_flags
+from emosim.model.footlock import FootLockConfig, lock_feet, stance_flags, swing_overshoot_m
 
 FEET = list(FOOT_INDICES)
 FLOOR = np.array([0.07525, 0.0, 0.07525, 0.0])  # the synthetic skeleton's ankle and ball heights when flat
@@ -116,6 +116,31 @@ def test_lift_off_rises_at_an_angle(walk):
     assert (rise_over_move(0.0) < 1.0).any()
 
 
+def test_a_released_foot_never_rises_above_its_free_swing(walk):
+    """Lift-off leaves the floor at an angle but no higher than the free motion swings: the lock released
+    on time, and released late (the network's channels hold a foot down after it has left, 0.07 s here),
+    puts no contact point more than 1 cm over its own free swing peak. Before the cone was capped at the
+    free point, the released ball's target rose twice its catching-up distance above the floor, the near-
+    vertical foot carried the ankle with it, and this walk's heels rose 4-5 cm (on time) and 17-18 cm
+    (late) over their swing peaks."""
+    from emosim.contact import true_runs
+
+    labels = stance_contacts(walk)
+    lengths = bone_lengths(walk.positions)[0]
+    late = labels.copy()
+    for p in range(4):
+        for s, e in true_runs(labels[:, p]):
+            late[s:e + 2, p] = True
+    for values in (labels, late):
+        pos, flags = lock_feet(walk.positions, values.astype(float), walk.fps, lengths, FLOOR)
+        assert (~flags).any(axis=0).all()  # every point has a swing
+        assert swing_overshoot_m(pos, walk.positions, flags, FLOOR) < 0.01
+    flick = pos.copy()  # the measure sees a flick: 5 cm for one frame, mid-swing of the right heel
+    s, e = true_runs(~flags[:, 0])[1]
+    flick[(s + e) // 2, FEET[0], 2] = walk.positions[s:e, FEET[0], 2].max() + 0.05
+    assert swing_overshoot_m(flick, walk.positions, flags) == pytest.approx(0.05)
+
+
 def test_a_free_leg_is_never_stretched_straight_and_a_planted_one_is_left_alone():
     """swing_reach pulls a free ankle towards its hip (the synthetic generator's pull_in) so the leg stays
     below that fraction of its length; the planted foot and every bone are as without it."""
@@ -206,7 +231,8 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
     from retarget import RetargetConfig
 
     from emosim.cli.main import main
-    from emosim.model.contact_study import KEYS, plausibility_study
+    from emosim.model.contact_study import KEYS, OVERSHOOT, plausibility_study
+    from emosim.model.generate import generate, pb_targets
 
     out = tmp_path / "plaus.json"
     rep = plausibility_study(net, points=("trained",), seconds=1.0, fps=30.0, retarget_config=RetargetConfig.fast(), out=out)
@@ -217,6 +243,13 @@ def test_contact_study_scores_both_paths_and_writes_its_report(net, tmp_path):
         assert s["n"] == 2 and "midpoints" not in run["summary"]
         skates = [r["foot_skate_cm_s_mean"] for r in run["clips"].values()]
         assert s["foot_skate_cm_s_mean:mean"] == pytest.approx(np.mean(skates)) and s["foot_skate_cm_s_mean:max"] == max(skates)
+    over = {n: r[OVERSHOOT] for n, r in rep["runs"]["on"]["clips"].items()}  # the lock's lift-off against the free swing
+    assert rep["runs"]["on"]["summary"]["trained"][f"{OVERSHOOT}:max"] == max(over.values())
+    for name, pb in pb_targets(net, "trained"):
+        on, off = (generate(net, pb, 1.0, out_fps=30.0, foot_lock=lock) for lock in (True, False))
+        assert over[name] == pytest.approx(100 * swing_overshoot_m(on.positions, off.positions, on.contacts,
+                                                                   net.encoder.contact_floor_m))
+    assert not any(OVERSHOOT in r for r in rep["runs"]["off"]["clips"].values())
     with pytest.raises(ConfigError, match="points"):
         plausibility_study(net, points=("everything",))
     assert main(["experiment", "contacts", "--model", str(tmp_path / "missing.pt"), "--out", str(out)]) == 2

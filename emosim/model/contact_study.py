@@ -5,7 +5,9 @@ For one trained network: every trained PB and every midpoint is generated
 channels; off: the network's joints alone, the retargeter detecting stance),
 retargeted to the humanoid and scored with the reference part of the
 plausibility report (no physics tracking): foot skate, floating feet, centre
-of mass over the support polygon, inverse-dynamics root residual, penetration.
+of mass over the support polygon, inverse-dynamics root residual, penetration;
+with the lock on, also how far a locked foot rises over the network's own
+swing (`swing_overshoot_cm`, before retargeting).
 The figures of issue 13's "Done when":
 
     emosim experiment contacts --model out/walk.pt --out walk_plaus.json [--points trained,midpoints]
@@ -26,14 +28,18 @@ import numpy as np
 
 from emosim.errors import ConfigError
 from emosim.io import atomic_write_json
+from emosim.model.footlock import swing_overshoot_m
 from emosim.model.generate import generate, pb_targets
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["KEYS", "plausibility_study", "summarise"]
+__all__ = ["KEYS", "OVERSHOOT", "plausibility_study", "summarise"]
 
 #: reference metrics kept per clip (emosim.evaluate.evaluate_reference, "reference" part)
 KEYS = ("foot_skate_cm_s_mean", "floating_frac", "floating_mm_mean", "com_over_support_frac",
         "root_residual_force_bw_mean", "root_residual_force_bw_max", "required_residual_bw_mean", "penetration_mm_mean")
+#: kept per clip of the "on" run besides KEYS: how far a locked foot point rises over the network's own swing
+#: (`emosim.model.footlock.swing_overshoot_m`, cm; the skeleton before retargeting)
+OVERSHOOT = "swing_overshoot_cm"
 
 
 def _score(clip, retarget_config) -> dict:
@@ -55,7 +61,7 @@ def summarise(rows: dict[str, dict]) -> dict:
         if not sel:
             continue
         out[group] = {"n": len(sel), **{f"{k}:{agg.__name__}": float(agg([r[k] for r in sel]))
-                                        for k in KEYS if all(k in r for r in sel) for agg in (np.mean, np.max)}}
+                                        for k in (*KEYS, OVERSHOOT) if all(k in r for r in sel) for agg in (np.mean, np.max)}}
     return out
 
 
@@ -88,6 +94,10 @@ def plausibility_study(model: TrainedRNNPB, points: Sequence[str] = ("trained", 
         for name, pb in targets:
             clip = generate(model, pb, seconds, out_fps=fps, foot_lock=lock)
             run["clips"][name] = {"group": "midpoints" if "+" in name else "trained", **_score(clip, rcfg)}
+            if lock and clip.contacts is not None:
+                free = generate(model, pb, seconds, out_fps=fps, foot_lock=False)
+                run["clips"][name][OVERSHOOT] = 100.0 * swing_overshoot_m(clip.positions, free.positions, clip.contacts,
+                                                                         model.encoder.contact_floor_m)
             run["summary"] = summarise(run["clips"])
             if progress:
                 r = run["clips"][name]

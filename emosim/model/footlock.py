@@ -14,8 +14,8 @@ stance flags and then, in this order:
 2. each stance run of each point is locked: its position is the run's mean
    (after step 1, the residual slide is small) at the point's floor height,
    blended in over `blend_s` before touch-down and out over `blend_s` after
-   lift-off, leaving and reaching the floor at an angle (`clearance`); a point
-   out of stance never goes below its floor;
+   lift-off, leaving and reaching the floor at an angle (`clearance`) but never
+   rising above the free motion; a point out of stance never goes below its floor;
 3. the pelvis is lowered (smoothly) wherever a leg could not reach its locked
    ankle, as the synthetic generator does (`feet.reach_limited_height`);
 4. the legs are solved again by the generator's two-link IK
@@ -41,7 +41,7 @@ from emosim.data.synth._maths import soft_lower
 from emosim.data.synth.feet import leg_ik, pull_in
 from emosim.errors import ConfigError, ShapeError
 
-__all__ = ["FootLockConfig", "stance_flags", "lock_feet", "lock_clip"]
+__all__ = ["FootLockConfig", "stance_flags", "lock_feet", "lock_clip", "swing_overshoot_m"]
 
 _J = JOINT_INDEX
 # (hip, knee, ankle, toe) joints and the heel / ball contact channels (FOOT_INDICES order) of each leg
@@ -83,7 +83,12 @@ class FootLockConfig:
             horizontal distance from the lock above its floor (m per m), so it lifts off
             and lands at an angle: a toe released flat would skim the floor while it
             catches up with the generated swing (humanoid toe boxes then slid at 1-4 m/s
-            in the frames after lift-off).
+            in the frames after lift-off). The lift stops at the free point's own height: a
+            lock released while the network's point is already ahead of it and low (its
+            channel held it down late) would otherwise have a target twice its catching-up
+            distance above the floor, and the near-vertical foot of heel-off carries the
+            ankle up with it (the demo's joy walk: ankles 27-28 cm for a few frames at each
+            lift-off, 21-22 cm at the unlocked swing peak; `swing_overshoot_m`).
         reach: fraction of thigh + shank a leg may stretch to before the pelvis
             is lowered.
         lower_s: the pelvis is lowered by a smooth envelope of the reach deficit this
@@ -251,7 +256,8 @@ def _targets(points: np.ndarray, locks: list, floor: np.ndarray, blend: int, cle
         if clearance > 0:  # leave and reach the floor at an angle, not skimming it
             near = np.where((w_b >= w_a)[:, None], lb, la)
             away = np.linalg.norm(target[:, p, :2] - near[:, :2], axis=-1)
-            lifted = np.maximum(target[:, p, 2], floor[p] + clearance * away)
+            # ... but never above the free point: the cone is met by the generated path, not left above it
+            lifted = np.maximum(target[:, p, 2], np.minimum(floor[p] + clearance * away, free[:, p, 2]))
             target[:, p, 2] = np.where(weight[:, p] > 0, lifted, target[:, p, 2])
     return target, weight
 
@@ -364,3 +370,29 @@ def lock_clip(clip: Clip, contact_values: np.ndarray, bone_lengths_m: np.ndarray
     """`lock_feet` on a 26-joint clip; the result carries the stance flags as its `contacts`."""
     pos, flags = lock_feet(clip.positions, contact_values, clip.fps, bone_lengths_m, floor_m, config)
     return clip.replace(positions=pos, contacts=flags)
+
+
+def swing_overshoot_m(locked: np.ndarray, free: np.ndarray, flags: np.ndarray, floor_m: np.ndarray | None = None) -> float:
+    """How far a locked foot rises above the network's own swing: the largest, over the four contact points
+    and each of their runs out of stance (`flags` (T, 4), the lock's stance), of the point's highest
+    locked position minus its highest free one in that run (m; 0 without a free run).
+
+    Args:
+        locked, free: (T, 26, 3) the same motion locked (`lock_feet`) and not (its free joints).
+        flags: (T, 4) the lock's stance flags.
+        floor_m: (4,) the points' floors, if given: a free point under its floor counts as at it (the lock's
+            own rule; lifting a foot out of the floor is no overshoot).
+    Returns:
+        metres; negative where every locked swing stays under its free one. A lift-off that flicks the foot
+        up (the locked ankle 5-6 cm over its unlocked swing peak for a few frames) shows here and in no
+        skate, floating or residual figure.
+    """
+    z = np.asarray(free)[:, list(FOOT_INDICES), 2]
+    if floor_m is not None:
+        z = np.maximum(z, np.asarray(floor_m, dtype=np.float64).reshape(1, len(FOOT_INDICES)))
+    worst = None
+    for p, j in enumerate(FOOT_INDICES):
+        for s, e in true_runs(~np.asarray(flags)[:, p]):
+            over = float(locked[s:e, j, 2].max() - z[s:e, p].max())
+            worst = over if worst is None else max(worst, over)
+    return 0.0 if worst is None else worst
