@@ -374,8 +374,11 @@ def lock_clip(clip: Clip, contact_values: np.ndarray, bone_lengths_m: np.ndarray
 
 def swing_overshoot_m(locked: np.ndarray, free: np.ndarray, flags: np.ndarray, floor_m: np.ndarray | None = None) -> float:
     """How far a locked foot rises above the network's own swing: the largest, over the four contact points
-    and each of their runs out of stance (`flags` (T, 4), the lock's stance), of the point's highest
-    locked position minus its highest free one in that run (m; 0 without a free run).
+    and each of their swings (runs out of stance, `flags` (T, 4) the lock's stance, with stance on both
+    sides), of the point's highest locked position minus its highest free one in that swing (m; 0 without
+    a swing). A run cut by the clip's start or end is left out: its peak is not in the clip, and one that
+    ends the clip mid heel-off compares a heel pivoting up about a locked ball with a free foot whose ball
+    is under the floor (synthetic seed 1, sadness+pride: 7 cm "over" that way).
 
     Args:
         locked, free: (T, 26, 3) the same motion locked (`lock_feet`) and not (its free joints).
@@ -393,6 +396,8 @@ def swing_overshoot_m(locked: np.ndarray, free: np.ndarray, flags: np.ndarray, f
     worst = None
     for p, j in enumerate(FOOT_INDICES):
         for s, e in true_runs(~np.asarray(flags)[:, p]):
+            if s == 0 or e == len(z):
+                continue
             over = float(locked[s:e, j, 2].max() - z[s:e, p].max())
             worst = over if worst is None else max(worst, over)
     return 0.0 if worst is None else worst
