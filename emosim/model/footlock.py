@@ -14,8 +14,8 @@ stance flags and then, in this order:
 2. each stance run of each point is locked: its position is the run's mean
    (after step 1, the residual slide is small) at the point's floor height,
    blended in over `blend_s` before touch-down and out over `blend_s` after
-   lift-off, leaving and reaching the floor at an angle (`clearance`) but never
-   rising above the free motion; a point out of stance never goes below its floor;
+   lift-off, leaving and reaching the floor at an angle (`clearance`), leaving it
+   no higher than the free motion; a point out of stance never goes below its floor;
 3. the pelvis is lowered (smoothly) wherever a leg could not reach its locked
    ankle, as the synthetic generator does (`feet.reach_limited_height`);
 4. the legs are solved again by the generator's two-link IK
@@ -83,12 +83,16 @@ class FootLockConfig:
             horizontal distance from the lock above its floor (m per m), so it lifts off
             and lands at an angle: a toe released flat would skim the floor while it
             catches up with the generated swing (humanoid toe boxes then slid at 1-4 m/s
-            in the frames after lift-off). The lift stops at the free point's own height: a
-            lock released while the network's point is already ahead of it and low (its
-            channel held it down late) would otherwise have a target twice its catching-up
-            distance above the floor, and the near-vertical foot of heel-off carries the
-            ankle up with it (the demo's joy walk: ankles 27-28 cm for a few frames at each
-            lift-off, 21-22 cm at the unlocked swing peak; `swing_overshoot_m`).
+            in the frames after lift-off). After lift-off the lift stops at the free point's
+            own height: a lock released while the network's point is already ahead of it and
+            low (its channel held it down late) would otherwise have a target twice its
+            catching-up distance above the floor, and the near-vertical foot of heel-off
+            carries the ankle up with it (the demo's joy walk: ankles 27-28 cm for a few
+            frames at each lift-off, 21-22 cm at the unlocked swing peak;
+            `swing_overshoot_m`). Before touch-down the cone is left whole: capped there
+            too, the 25 synthetic trained-PB walks' root residual rose to 0.104 BW (2 over
+            0.1) and one Bandai walk's skate to 2.4 cm/s, the retargeted toe boxes brushing
+            the floor as the feet came in low (capping lift-off alone: 0.094, 1.2 cm/s).
         reach: fraction of thigh + shank a leg may stretch to before the pelvis
             is lowered.
         lower_s: the pelvis is lowered by a smooth envelope of the reach deficit this
@@ -256,8 +260,10 @@ def _targets(points: np.ndarray, locks: list, floor: np.ndarray, blend: int, cle
         if clearance > 0:  # leave and reach the floor at an angle, not skimming it
             near = np.where((w_b >= w_a)[:, None], lb, la)
             away = np.linalg.norm(target[:, p, :2] - near[:, :2], axis=-1)
-            # ... but never above the free point: the cone is met by the generated path, not left above it
-            lifted = np.maximum(target[:, p, 2], np.minimum(floor[p] + clearance * away, free[:, p, 2]))
+            # ... but after lift-off never above the free point: the cone is met by the generated path,
+            # not left above it (before touch-down the cone stays whole: a foot lands at an angle)
+            cap = np.where(w_b >= w_a, free[:, p, 2], np.inf)
+            lifted = np.maximum(target[:, p, 2], np.minimum(floor[p] + clearance * away, cap))
             target[:, p, 2] = np.where(weight[:, p] > 0, lifted, target[:, p, 2])
     return target, weight
 
