@@ -13,8 +13,9 @@ from emosim.errors import ConfigError, ModelError
 from emosim.model.checkpoint import load_checkpoint, save_checkpoint
 from emosim.model.config import fast
 from emosim.model.likelihood import VAR_FLOOR, LikelihoodModel
-from emosim.model.posterior import (bayes, calibrate, emotion_posterior, fit_noise, fit_temperature, likelihood_of,
-                                    log_bayes, region_points, sequence_log_likelihood)
+from emosim.model.posterior import (bayes, calibrate, emotion_posterior, feature_log_likelihood, fit_noise,
+                                    fit_temperature, likelihood_of, log_bayes, region_points,
+                                    sequence_log_likelihood)
 from emosim.model.rnnpb import rho_from_pb
 from emosim.model.train import train
 
@@ -66,6 +67,23 @@ def test_likelihood_is_the_gaussian_density_of_the_networks_residuals(model):
         r = (tr.Y[:, 0] - x[1:]).numpy()
         hand = -0.5 * np.sum(r ** 2 / lik.noise_var + np.log(2 * np.pi * lik.noise_var))
         assert got[0, k] == pytest.approx(hand, rel=1e-9)
+
+
+def test_feature_log_likelihood_splits_the_sequence_likelihood_by_feature(model):
+    """Per feature: the hand-computed Gaussian log-density and mean residual (noise std); summed, the whole."""
+    clips = [toy_clip(e, "stand", take=4, seconds=1.0, fps=30.0, view="upper") for e in ("fear", "joy")]
+    pb = np.array([[0.3, 0.6], [0.8, 0.2], [0.5, 0.5]])
+    feat, offset = feature_log_likelihood(model, clips, pb)
+    D = model.encoder.dim
+    assert feat.shape == offset.shape == (2, 3, D)
+    assert np.allclose(feat.sum(2), sequence_log_likelihood(model, clips, pb), rtol=1e-9)
+    lik, cfg = model.likelihood, model.preset.recognition
+    x = torch.from_numpy(model.encoder.encode(clips[1]))[-20:]
+    tr = model.net.forward(x[:, None].contiguous(), torch.from_numpy(rho_from_pb(pb[1]))[None], cfg.alpha)
+    z = (tr.Y[:, 0] - x[1:]).numpy() / np.sqrt(lik.noise_var)
+    assert np.allclose(offset[1, 1], z.mean(0), atol=1e-9)
+    assert np.allclose(feat[1, 1], -0.5 * np.sum(z ** 2 + np.log(2 * np.pi * lik.noise_var), 0), rtol=1e-9)
+    assert len(set(np.round(feat[1, 1], 6))) > 1  # the features differ: not one total spread evenly
 
 
 def test_predict_equals_the_forward_trace(model):

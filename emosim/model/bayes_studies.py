@@ -46,7 +46,7 @@ from emosim.model.bayes_filter import SWITCH_DEADLINE_S, BayesFilter, FilterConf
 from emosim.model.calibration import calibration, distance_softmax, fit_distance_scale
 from emosim.model.config import Preset, get_preset
 from emosim.model.likelihood import PB_MODES
-from emosim.model.posterior import EmotionPosterior, bayes, emotion_posterior, fit_temperature
+from emosim.model.posterior import EmotionPosterior, bayes, emotion_posterior, feature_log_likelihood, fit_temperature
 from emosim.model.recognize import StreamingRecognizer, recognize
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
@@ -309,7 +309,10 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
     then covers the folds done so far, `complete` False), so a long
     protocol can run in pieces. `student_dof`: also score each held-out
     take under a per-feature Student-t residual density (`_StudentT`) at the
-    centroids ("student_t" in the report; None: not).
+    centroids ("student_t" in the report; None: not). Each fold also keeps,
+    at the centroids, every feature's part of the log-likelihood and its mean
+    residual in noise std (`feature_log_likelihood`; the fold's "features"),
+    so that a miss can be read without training the fold again.
     """
     from emosim.data.bandai import load_bandai
     from emosim.model.case_studies import BANDAI_WALKS
@@ -364,6 +367,10 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
                 "pb_nearest_labels": rec.labels, "y": [names.index(c.emotion) for c in te],
                 "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
                 "distances": rec.distances.tolist(), "train_seconds": seconds}
+        # what each feature adds to the centroid likelihoods, and the mean residual behind it, for reading a miss
+        feat, offset = feature_log_likelihood(model, te, model.centroids()[1])
+        fold["features"] = {"log_likelihood": feat.tolist(), "mean_residual_z": offset.tolist(),
+                            "noise_var": model.likelihood.noise_var.tolist()}
         if student_dof is not None:
             st = emotion_posterior(model, te, pb_mode="centroid", likelihood=_StudentT(model.likelihood, student_dof))
             fold["raw_log_likelihood_student"] = st.raw_log_likelihood.tolist()

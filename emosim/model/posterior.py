@@ -41,7 +41,7 @@ from emosim.model.trained import TrainedRNNPB
 from emosim.model.windows import chunk_windows, clip_windows, fit_noise
 
 __all__ = ["EmotionPosterior", "bayes", "log_bayes", "emotion_posterior", "sequence_log_likelihood", "region_points",
-           "fit_noise", "fit_temperature", "minimise_log_scale", "calibrate", "log_prior", "likelihood_of", "TEMPERATURE_BOUNDS"]
+           "feature_log_likelihood", "fit_noise", "fit_temperature", "minimise_log_scale", "calibrate", "log_prior", "likelihood_of", "TEMPERATURE_BOUNDS"]
 
 #: Search range of the fitted temperature. Below 1 would sharpen the
 #: independent-frames likelihood, which is already overconfident.
@@ -144,6 +144,40 @@ def _log_density_sums(model: TrainedRNNPB, lik: LikelihoodModel, x: torch.Tensor
     return (ld * mc.double().numpy()).sum(0).reshape(-1, n).sum(1)
 
 
+def _feature_sums(model: TrainedRNNPB, lik: LikelihoodModel, x: torch.Tensor, mask: torch.Tensor,
+                  rho: torch.Tensor) -> np.ndarray:
+    """(B, 3, D): per feature, the log-density, the residual in noise std and the frame count, summed over the window."""
+    cfg = model.preset.recognition
+    xc, mc, n = chunk_windows(x, mask, cfg.horizon)
+    r = rho.to(model.net.dtype).repeat_interleave(n, 0)
+    z = (model.net.predict(xc, r, cfg.alpha) - xc[1:].double().numpy()) / np.sqrt(lik.noise_var)  # (steps, B * n, D)
+    m = mc.double().numpy()[..., None]
+    ld = -0.5 * (z * z + np.log(2 * np.pi * lik.noise_var))
+    sums = np.stack([(ld * m).sum(0), (z * m).sum(0), np.broadcast_to(m.sum(0), z.shape[1:])], 1)  # (B * n, 3, D)
+    return sums.reshape(-1, n, *sums.shape[1:]).sum(1)
+
+
+def _per_clip_and_pb(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.ndarray, lik: LikelihoodModel,
+                     sums) -> np.ndarray:
+    """(M, K, ...) of `sums(model, lik, x, mask, rho)` over every clip's recognition window and candidate PB."""
+    pbs = np.atleast_2d(np.asarray(pbs, dtype=np.float64))
+    if pbs.shape[1] != model.net.pb_size:
+        raise ShapeError("candidate PBs", f"(K, {model.net.pb_size})", pbs.shape)
+    xw, mw = clip_windows(model, clips)
+    L, M, D = xw.shape
+    K = len(pbs)
+    rho = torch.from_numpy(rho_from_pb(pbs))
+    per = max(1, _BATCH_FRAMES // max(L * K, 1))  # clips per pass
+    parts = []
+    for m0 in range(0, M, per):
+        m1 = min(M, m0 + per)
+        xx = xw[:, m0:m1].repeat_interleave(K, 1)  # column (m - m0) * K + k
+        mm = mw[:, m0:m1].repeat_interleave(K, 1)
+        got = sums(model, lik, xx, mm, rho.repeat(m1 - m0, 1))
+        parts.append(got.reshape(m1 - m0, K, *got.shape[1:]))
+    return np.concatenate(parts)
+
+
 def sequence_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.ndarray,
                             likelihood: LikelihoodModel | None = None) -> np.ndarray:
     """Untempered log-likelihood (M, K) of each clip under each candidate PB (K, P): sum_t sum_d log N (nats).
@@ -154,22 +188,22 @@ def sequence_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.
         pbs: K PB points in (0, 1)^P.
         likelihood: the noise model (default the model's).
     """
-    lik = likelihood or likelihood_of(model)
-    pbs = np.atleast_2d(np.asarray(pbs, dtype=np.float64))
-    if pbs.shape[1] != model.net.pb_size:
-        raise ShapeError("candidate PBs", f"(K, {model.net.pb_size})", pbs.shape)
-    xw, mw = clip_windows(model, clips)
-    L, M, D = xw.shape
-    K = len(pbs)
-    rho = torch.from_numpy(rho_from_pb(pbs))
-    per = max(1, _BATCH_FRAMES // max(L * K, 1))  # clips per pass
-    out = np.empty((M, K))
-    for m0 in range(0, M, per):
-        m1 = min(M, m0 + per)
-        xx = xw[:, m0:m1].repeat_interleave(K, 1)  # column (m - m0) * K + k
-        mm = mw[:, m0:m1].repeat_interleave(K, 1)
-        out[m0:m1] = _log_density_sums(model, lik, xx, mm, rho.repeat(m1 - m0, 1)).reshape(m1 - m0, K)
-    return out
+    return _per_clip_and_pb(model, clips, pbs, likelihood or likelihood_of(model), _log_density_sums)
+
+
+def feature_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.ndarray,
+                           likelihood: LikelihoodModel | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """`sequence_log_likelihood` feature by feature, and the mean residual it comes from.
+
+    Returns:
+        (M, K, D) untempered log-likelihood of each feature (summed over the
+        window's frames; its sum over D is `sequence_log_likelihood`), and
+        (M, K, D) the mean residual over those frames in noise std (a constant
+        offset of the prediction, e.g. a posture the PB holds and the take
+        does not, costs N mean^2 / 2 of the feature's log-likelihood).
+    """
+    s = _per_clip_and_pb(model, clips, pbs, likelihood or likelihood_of(model), _feature_sums)
+    return s[:, :, 0], s[:, :, 1] / np.maximum(s[:, :, 2], 1.0)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
