@@ -90,7 +90,7 @@ def test_bandai_leave_one_take_out_scores_each_take_by_a_network_without_it(band
         feat = np.asarray(f["features"]["log_likelihood"])  # (1, E, D): the centroid likelihood feature by feature
         assert feat.shape == (1, len(EMOTIONS), len(f["features"]["noise_var"]))
         assert np.allclose(feat.sum(2), f["raw_log_likelihood"]["centroid"], rtol=1e-9)
-        assert np.shape(f["features"]["mean_residual_z"]) == feat.shape
+        assert np.shape(f["features"]["mean_residual_z"]) == feat.shape and f["features"]["frames"][0] >= 2
     assert rep["student_t"]["n"] == 10 and rep["cross_fitted"]["kept"]["n"] == 10
     with pytest.raises(ConfigError, match="nested"):
         bandai_study(bandai_dir, **{**kw, "nested": True})

@@ -73,9 +73,9 @@ def test_feature_log_likelihood_splits_the_sequence_likelihood_by_feature(model)
     """Per feature: the hand-computed Gaussian log-density and mean residual (noise std); summed, the whole."""
     clips = [toy_clip(e, "stand", take=4, seconds=1.0, fps=30.0, view="upper") for e in ("fear", "joy")]
     pb = np.array([[0.3, 0.6], [0.8, 0.2], [0.5, 0.5]])
-    feat, offset = feature_log_likelihood(model, clips, pb)
+    feat, offset, frames = feature_log_likelihood(model, clips, pb)
     D = model.encoder.dim
-    assert feat.shape == offset.shape == (2, 3, D)
+    assert feat.shape == offset.shape == (2, 3, D) and frames.tolist() == [19, 19]  # the 20-frame window's steps
     assert np.allclose(feat.sum(2), sequence_log_likelihood(model, clips, pb), rtol=1e-9)
     lik, cfg = model.likelihood, model.preset.recognition
     x = torch.from_numpy(model.encoder.encode(clips[1]))[-20:]

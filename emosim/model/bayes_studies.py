@@ -368,9 +368,9 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
                 "raw_log_likelihood": {m: p.raw_log_likelihood.tolist() for m, p in raw_t.items()},
                 "distances": rec.distances.tolist(), "train_seconds": seconds}
         # what each feature adds to the centroid likelihoods, and the mean residual behind it, for reading a miss
-        feat, offset = feature_log_likelihood(model, te, model.centroids()[1])
+        feat, offset, frames = feature_log_likelihood(model, te, model.centroids()[1])
         fold["features"] = {"log_likelihood": feat.tolist(), "mean_residual_z": offset.tolist(),
-                            "noise_var": model.likelihood.noise_var.tolist()}
+                            "frames": frames.tolist(), "noise_var": model.likelihood.noise_var.tolist()}
         if student_dof is not None:
             st = emotion_posterior(model, te, pb_mode="centroid", likelihood=_StudentT(model.likelihood, student_dof))
             fold["raw_log_likelihood_student"] = st.raw_log_likelihood.tolist()

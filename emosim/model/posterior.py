@@ -41,7 +41,8 @@ from emosim.model.trained import TrainedRNNPB
 from emosim.model.windows import chunk_windows, clip_windows, fit_noise
 
 __all__ = ["EmotionPosterior", "bayes", "log_bayes", "emotion_posterior", "sequence_log_likelihood", "region_points",
-           "feature_log_likelihood", "fit_noise", "fit_temperature", "minimise_log_scale", "calibrate", "log_prior", "likelihood_of", "TEMPERATURE_BOUNDS"]
+           "feature_log_likelihood", "fit_noise", "fit_temperature", "minimise_log_scale", "calibrate", "log_prior",
+           "likelihood_of", "TEMPERATURE_BOUNDS"]
 
 #: Search range of the fitted temperature. Below 1 would sharpen the
 #: independent-frames likelihood, which is already overconfident.
@@ -192,18 +193,20 @@ def sequence_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.
 
 
 def feature_log_likelihood(model: TrainedRNNPB, clips: Sequence[Clip], pbs: np.ndarray,
-                           likelihood: LikelihoodModel | None = None) -> tuple[np.ndarray, np.ndarray]:
+                           likelihood: LikelihoodModel | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`sequence_log_likelihood` feature by feature, and the mean residual it comes from.
 
     Returns:
         (M, K, D) untempered log-likelihood of each feature (summed over the
-        window's frames; its sum over D is `sequence_log_likelihood`), and
+        window's N frames; its sum over D is `sequence_log_likelihood`),
         (M, K, D) the mean residual over those frames in noise std (a constant
         offset of the prediction, e.g. a posture the PB holds and the take
-        does not, costs N mean^2 / 2 of the feature's log-likelihood).
+        does not, costs N mean^2 / 2 of the feature's log-likelihood), and
+        (M,) N, the frames counted.
     """
     s = _per_clip_and_pb(model, clips, pbs, likelihood or likelihood_of(model), _feature_sums)
-    return s[:, :, 0], s[:, :, 1] / np.maximum(s[:, :, 2], 1.0)
+    n = s[:, :, 2]
+    return s[:, :, 0], s[:, :, 1] / np.maximum(n, 1.0), n[:, 0, 0]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
