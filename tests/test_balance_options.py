@@ -1,5 +1,6 @@
 """The balance controller's optional mechanisms (all off by default): sensed landing,
-late-landing depth and touch-down speed, stance-gap bridging, capture-point (DCM) feedback and
+late-landing depth and touch-down speed, stance-gap bridging, capture-point stepping, the trunk
+let go at the sole's edge, capture-point (DCM) feedback and
 the reference clock (phase adaptation ahead and behind, its return, waiting for a landing)
 with the rollouts it warps. Each test checks the
 behaviour the option exists for, against the same state without it."""
@@ -286,7 +287,88 @@ def test_option_ranges_are_checked():
     from emosim.errors import ConfigError
 
     for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0),
-                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0),
+                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0), dict(step_max_m=-0.1),
+                dict(step_deadband_m=-0.01), dict(hip_edge_m=-0.005),
                 dict(phase_wait_landing=True, phase_slow_rate=0.0)):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             BalanceConfig(**bad)
+
+
+def test_capture_point_stepping_moves_the_landing_foot_toward_the_predicted_capture_point(motor):
+    frames = 60
+    contacts, kw = _left_foot_in_the_air_schedule(motor, frames)
+    t = 0.5 * (frames - 1) / 120.0  # mid-swing of the left foot (its swing lasts the whole clip)
+    rows, steps = {}, {}
+    for vy in (0.0, 0.05, 3.0):  # the whole body drifting left (+Y, over the swing foot) at vy
+        qvel = np.zeros(motor.nv)
+        qvel[1] = vy
+        data = _state(motor, qvel=qvel)
+        for cap in (0.0, 0.1):
+            cfg = BalanceConfig(**kw, step_max_m=cap, step_tau_s=1e-9)  # no low-pass: the step at once
+            ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+            ctx = ctl.context(data, t)
+            assert ctx.feet_down.tolist() == [True, False]
+            # A swing that lasts to the clip's end lands on its last frame; a foot down has none.
+            assert np.all(ctl.ref.landing_frame[:, 1] == ctl.ref.T - 1) and np.all(ctl.ref.landing_frame[:, 0] == -1)
+            rows[vy, cap] = {r.name: r for r in ctl.task_rows(ctx)}["left_foot_swing_position"].target
+            steps[vy, cap] = ctl.tasks[3].step.copy()
+            phase = ctl.ref.swing_phase[ctx.frame, 1]
+    share = (3 - 2 * phase) * phase**2
+    # At rest over the reference: the predicted capture point is the reference's, no step.
+    np.testing.assert_allclose(steps[0.0, 0.1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(rows[0.0, 0.1], rows[0.0, 0.0])
+    # Drifting left: the left foot's target moves left (outward), its share of the step at this phase.
+    small = steps[0.05, 0.1]
+    assert small[1] > 0.005 and abs(small[0]) < 0.2 * small[1]
+    assert np.linalg.norm(small) < 0.1 * share - 1e-3  # under the cap
+    np.testing.assert_allclose(rows[0.05, 0.1] - rows[0.05, 0.0], [*(BalanceConfig().swing_kp * small), 0.0], atol=1e-9)
+    # Fast: the step is capped at step_max_m (times the phase share), still leftward.
+    big = steps[3.0, 0.1]
+    assert np.linalg.norm(big) == pytest.approx(0.1 * share) and big[1] > 0.9 * np.linalg.norm(big)
+    # Off: no step whatever the drift.
+    np.testing.assert_allclose(steps[3.0, 0.0], 0.0)
+    # A dead band takes its width off the step (here all of the small drift's).
+    qvel = np.zeros(motor.nv)
+    qvel[1] = 0.05
+    data = _state(motor, qvel=qvel)
+    for band, expect in ((0.5 * np.linalg.norm(small) / share, 0.5 * small), (np.linalg.norm(small) / share + 0.01, 0 * small)):
+        cfg = BalanceConfig(**kw, step_max_m=0.1, step_tau_s=1e-9, step_deadband_m=band)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        ctl.task_rows(ctl.context(data, t))
+        np.testing.assert_allclose(ctl.tasks[3].step, expect, atol=1e-9)
+
+
+def test_a_centre_of_pressure_at_the_sole_edge_lets_the_trunk_go(motor):
+    cref = ControlReference(motor, _standing(motor, 30), 120.0, None, BalanceConfig())
+    qvel = np.zeros(motor.nv)
+    qvel[0] = 0.8  # sliding forward at 0.8 m/s over a stand: braking needs the toes' edge and more
+    for vx, edge in ((0.0, False), (0.8, True)):
+        qvel[0] = vx
+        data = _state(motor, qvel=qvel)
+        spin = {}
+        for hip in (0.0, 0.005):
+            cfg = BalanceConfig(hip_edge_m=hip, hip_weight_scale=0.1)
+            ctl = BalanceController(motor, cref, cfg)
+            ctl.compute(data, 0.05)  # the first solve finds the centre of pressure
+            assert ctl.cop_at_edge() == (edge and hip > 0)  # within hip_edge_m of the edge (0: never)
+            ctl.compute(data, 0.05)
+            assert ctl.tasks[0].weight == pytest.approx(cfg.w_orient * (0.1 if edge and hip else 1.0))
+            assert ctl.edge_steps == (1 if edge and hip else 0)
+            spin[hip] = float(np.linalg.norm(ctl.last["qdd"][3:6]))  # the pelvis's planned angular acceleration
+        if edge:
+            assert spin[0.005] > 1.5 * spin[0.0]  # the QP now buys braking by turning the trunk
+        else:
+            assert spin[0.005] == pytest.approx(spin[0.0])
+
+
+def test_each_swing_frame_knows_its_touch_down(motor):
+    frames = 120
+    q = _standing(motor, frames)
+    q[30:50, 2] += 0.03  # both feet up for 20 frames (a hop): a swing from 30 to 49, down again at 50
+    cref = ControlReference(motor, q, 120.0, None, BalanceConfig(cutoff_hz=50.0))
+    for side in range(2):
+        up = np.flatnonzero(np.isfinite(cref.swing_phase[:, side]))
+        assert up.size and np.all(np.diff(up) == 1)  # one swing
+        assert np.all(cref.landing_frame[up, side] == up[-1] + 1)  # it lands on the first frame down again
+        down = np.setdiff1d(np.arange(frames), up)
+        assert np.all(cref.landing_frame[down, side] == -1)

@@ -155,6 +155,37 @@ class BalanceConfig:
         place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
             these gains times the centre-of-mass position (m) and velocity (m/s) error.
         place_fwd_pos, place_fwd_vel: the same along the heading.
+        step_max_m: capture-point stepping (0: off): the swing foot's landing target moves, by at
+            most this, so that its sole at touch-down holds the body's predicted capture point
+            where the reference's sole holds the reference's (SwingFootTask.capture_step; on top
+            of the place_* feedback). step_margin_m: the sole is shrunk by this for that test;
+            step_tau_s: the adjustment is re-planned every control step and low-passed so;
+            step_deadband_m: the first this much of it is dropped (the step-to-step wobble of a
+            tracked walk: its predicted capture point is 5-14 cm off the reference's before each
+            touch-down). Measured on the 28 Bandai walks (17 within the bounds with it off):
+            step_max_m 0.15 with no dead band loses 5 of the first 8 that complete without it
+            (back angry, not-confident, sad, left happy, not-confident; the batch was stopped at
+            11 of 28), as it does with com_follows_feet 1.0 too; dead band 0.05 m: 16 (forwards
+            proud completes; back angry and left not-confident fall); 0.08 m: 17, not the same
+            17 (left tired and forwards proud complete; back and left not-confident fall); 0.10 m:
+            15 (left tired completes; back angry loses tracking, back and left not-confident
+            fall). Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (first 5 s): 200 N
+            (~0.3 BW) to the left: off, lost tracking at 4.4 s; 0.15 m with dead band 0.05 m,
+            completed (52 mm root-relative, over the 40 mm bound); 150 N forward: both complete
+            (23 / 27 mm). Without a dead band, of 200 N left, 120 N left, 150 N right, 150 N
+            forward and back it rescued only the push to the right and lost two that complete
+            off. In the Bandai falls it does not catch, the capture point is already 13-20 cm
+            off across the path when the step reaches its cap, and the next steps saturate too.
+        hip_edge_m: a trunk strategy (0: off): while the last solve's centre of pressure lies within
+            this of its support's edge (BalanceController.cop_at_edge), the pelvis and thorax
+            orientation weights are w_orient * hip_weight_scale, so the QP may turn the trunk to
+            get the horizontal force the sole cannot give. The centre of pressure is at the edge
+            in 81-86 % of the solves of walks that complete (forwards normal, left angry) and in
+            73-100 % around the failures, so this is close to a lower w_orient throughout.
+            Measured on the 28 Bandai walks: hip_edge_m 0.005 with scale 0.1 loses back angry,
+            not-confident, sad and left not-confident within the first 11 (stopped at 24 of 28,
+            none gained); with 0.5: 15 (left tired, right proud and forwards proud complete; back
+            angry, back not-confident, left happy, left not-confident and forwards tired fall).
         fall_height_ratio, tilt_limit_deg: fall criteria (as in TrackConfig).
     """
 
@@ -214,6 +245,12 @@ class BalanceConfig:
     place_lat_vel: float = 0.5
     place_fwd_pos: float = 0.5
     place_fwd_vel: float = 0.2
+    step_max_m: float = 0.0
+    step_margin_m: float = 0.0
+    step_tau_s: float = 0.03
+    step_deadband_m: float = 0.0
+    hip_edge_m: float = 0.0
+    hip_weight_scale: float = 0.1
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

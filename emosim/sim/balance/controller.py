@@ -63,6 +63,7 @@ class BalanceController:
         lead_max_s, lag_max_s, lead_sum_s, rate_max, rate_min: with a warped clock (`warped`), the
             largest lead and lag of the reference clock over simulation time, the summed lead (over
             solves), and its largest and smallest rate.
+        edge_steps: with hip_edge_m > 0, the solves at which the trunk was let go (cop_at_edge).
         late_steps: with phase_wait_landing, the solves at which a foot the schedule has down did
             not touch yet (the clock ran at its slowest rate).
         last: the latest plan: "qdd" (nv,), "forces" (nc, 3), "points" (nc, 3), "tau" (nu,).
@@ -94,7 +95,8 @@ class BalanceController:
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),
             *(SwingFootTask(s, c.swing_kp, c.swing_kd, c.w_swing, nv, c.clearance_m, c.place_lat_pos,
                             c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m,
-                            c.landing_speed_mps) for s in range(2)),
+                            c.landing_speed_mps, c.step_max_m, c.step_margin_m, c.step_tau_s,
+                            1.0 / c.control_hz, c.step_deadband_m) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
@@ -116,6 +118,7 @@ class BalanceController:
         self.lead_max_s = self.lead_sum_s = self.lag_max_s = 0.0
         self.rate_max = self.rate_min = 1.0
         self.late_steps = 0
+        self.edge_steps = 0
         self.last: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ context
@@ -291,6 +294,11 @@ class BalanceController:
         f = np.zeros(nx)
         # Posture: identity rows on the hinges.
         qdd_des = self.posture.desired(ctx)
+        if c.hip_edge_m > 0:
+            scale = c.hip_weight_scale if self.cop_at_edge() else 1.0
+            self.edge_steps += scale != 1.0
+            for task in self.tasks[:2]:  # pelvis and thorax orientation
+                task.weight = c.w_orient * scale
         H[np.arange(6, nv), np.arange(6, nv)] += self.posture.weight
         f[6:nv] -= self.posture.weight * qdd_des
         self._add_rows(H, f, ctx, nv)
@@ -314,6 +322,22 @@ class BalanceController:
         self.last = {"qdd": x[:nv], "forces": (ctx.basis @ x[nv:]).reshape(nc, 3), "points": ctx.points,
                      "tau": self.tau, "feet_down": ctx.feet_down}
         return self.tau
+
+    def cop_at_edge(self) -> bool:
+        """Whether the last solve's centre of pressure lay within hip_edge_m of its support's edge (the
+        hull of its contact points; a support of fewer than three points counts as an edge)."""
+        from emosim.contact import convex_hull
+        from emosim.sim.balance.complan import halfplanes
+
+        points, forces = self.last.get("points"), self.last.get("forces")
+        if points is None or points.shape[0] == 0 or forces[:, 2].sum() <= 0:
+            return False
+        hull = convex_hull(points[:, :2])
+        if len(hull) < 3:
+            return True
+        cop = (points[:, :2] * forces[:, 2:3]).sum(axis=0) / forces[:, 2].sum()
+        A, b = halfplanes(hull, 0.0)
+        return bool(np.min(b - A @ cop) < self.config.hip_edge_m)
 
     def task_rows(self, ctx: StepContext) -> list[TaskRows]:
         """Every task's rows at this step (weight 0 and inactive tasks left out)."""

@@ -59,6 +59,15 @@ def _lowpass(qpos: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     return out
 
 
+def _landing_frames(down: np.ndarray) -> np.ndarray:
+    """(T,) for each frame of a run of False in `down` (a swing), the frame that run ends at (the
+    touch-down: the first frame down again, T - 1 for a swing that lasts to the end); -1 where down."""
+    out = np.full(down.shape[0], -1, dtype=int)
+    for k, e in true_runs(~np.asarray(down, dtype=bool)):
+        out[k:e] = min(e, down.shape[0] - 1)
+    return out
+
+
 def _runs_phase(down: np.ndarray) -> np.ndarray:
     """(T,) swing phase in (0, 1) over each run of False in `down`; NaN where down."""
     phase = np.full(down.shape[0], np.nan)
@@ -88,11 +97,13 @@ class ControlReference:
             origin, orientation (w x y z), linear and angular velocity and acceleration, world.
         box_low: (T, 4) height of each foot box's lowest corner, m.
         corner_height: (T, 4, 4) height of each box's four bottom corners, m.
+        corner_xy: (T, 4, 4, 2) their horizontal positions, world, m.
         stance: (T, 4) the controller's schedule: a box may carry weight...
         corner_down: (T, 4, 4) ... through those of its corners the reference keeps within
             release_height_m of the floor (the heel corners of a foot rolling onto its toes
             are released while its front corners still push).
         swing_phase: (T, 2) phase in (0, 1) of each foot's swing (NaN while the foot is down).
+        landing_frame: (T, 2) the frame each foot's swing ends at (its touch-down; -1 while down).
     """
 
     def __init__(self, model: mujoco.MjModel, qpos: np.ndarray, fps: float, contacts: np.ndarray | None = None,
@@ -126,6 +137,7 @@ class ControlReference:
         self.com = np.zeros((T, 3))
         self.angmom = np.zeros((T, 3))
         self.corner_height = np.zeros((T, 4, 4))
+        self.corner_xy = np.zeros((T, 4, 4, 2))
         jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         for t in range(T):
             data.qpos[:] = self.qpos[t]
@@ -144,6 +156,7 @@ class ControlReference:
                 self.ang[n][t] = jacr @ self.qvel[t]
             rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
             self.corner_height[t] = data.geom_xpos[geoms, 2][:, None] + np.einsum("gj,gcj->gc", rot[:, 2, :], corners)
+            self.corner_xy[t] = data.geom_xpos[geoms, :2][:, None] + np.einsum("gij,gcj->gci", rot[:, :2, :], corners)
         self.box_low = self.corner_height.min(axis=2)
         for n in ids:  # one hemisphere per body: interpolation never crosses -q
             q = self.quat[n]
@@ -179,7 +192,9 @@ class ControlReference:
             self.stance[gap] = self.corner_down[gap].any(axis=2)
         if config.stance_gap_s > 0:
             self._bridge_gaps(int(round(config.stance_gap_s * self.fps)))
-        self.swing_phase = np.stack([_runs_phase(self.stance[:, 2 * s] | self.stance[:, 2 * s + 1]) for s in range(2)], axis=1)
+        foot_down = [self.stance[:, 2 * s] | self.stance[:, 2 * s + 1] for s in range(2)]
+        self.swing_phase = np.stack([_runs_phase(d) for d in foot_down], axis=1)
+        self.landing_frame = np.stack([_landing_frames(d) for d in foot_down], axis=1)
         self.com_reference = self.com.copy()
         if config.com_plan:
             from emosim.sim.balance.complan import plan_com

@@ -254,9 +254,13 @@ class SwingFootTask:
 
     def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
                  lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
-                 landing_speed_mps: float = 0.0):
+                 landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
+                 step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0):
         self.side, self.body = side, FOOT_BODIES[side]
         self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
+        self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
+        self._step_alpha = min(1.0, control_dt / max(step_tau_s, 1e-9))
+        self.step = np.zeros(2)  # the capture-point step adjustment applied now (low-passed), m
         self.kp, self.kd, self.weight = kp, kd, weight
         self.clearance_m = clearance_m
         self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
@@ -275,14 +279,54 @@ class SwingFootTask:
         v = ctx.com_vel[:2] - s["com_vel"][:2]
         return fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
 
+    def capture_step(self, ctx: StepContext) -> np.ndarray:
+        """(2,) capture-point step adjustment of the landing target, m (step_max_m > 0).
+
+        The divergent component of motion xi = c + v / w (w = sqrt(g / z)) of the body and of the
+        reference now, the reference's at this swing's touch-down (ControlReference.landing_frame),
+        and the body's predicted there: xi_td = xi_ref_td + (xi - xi_ref) exp(w T), T the swing time
+        left (the error grows so on the inverted pendulum while the centre of pressure follows the
+        reference's). The landing foot's reference sole at touch-down is the support the reference
+        plans; the part of xi_td outside it that the reference's own xi_ref_td does not have,
+        out(xi_td) - out(xi_ref_td) with out(x) = x - (x clipped into the sole, step_margin_m inside),
+        is the step: the moved foot's sole then holds the predicted capture point as the reference's
+        held its own. Its first step_deadband_m is dropped, the rest capped at step_max_m; re-planned every control step through the swing and
+        low-passed (step_tau_s); the swing target carries the share s(phase) = 3 p^2 - 2 p^3 of it
+        (none at lift-off, where T is longest and the prediction least sure, all of it at touch-down),
+        so the foot's path bends smoothly toward the new landing point. A late landing (scheduled
+        down, not touching) keeps the last one, whole.
+        """
+        ref, s, k = ctx.ref, ctx.s, ctx.frame
+        land = int(ref.landing_frame[k, self.side])
+        if land < 0:
+            return self.step
+        phase = float(ref.swing_phase[k, self.side])
+        w = np.sqrt(-GRAVITY[2] / max(float(s["com"][2]), 0.2))
+        left_s = max(land - k, 0) / ref.fps
+        err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
+        xi_ref_td = ref.com[land, :2] + ref.com_vel[land, :2] / w
+        xi_td = xi_ref_td + err * np.exp(w * left_s)
+        sole = ref.corner_xy[land, 2 * self.side:2 * self.side + 2].reshape(-1, 2)
+        delta = ((xi_td - clip_to_support(xi_td, sole, self.step_margin_m))
+                 - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.step_margin_m)))
+        size = float(np.linalg.norm(delta))
+        # A dead band: the first step_deadband_m of it is the ordinary step-to-step wobble of a tracked walk.
+        kept = min(max(size - self.step_deadband_m, 0.0), self.step_max_m)
+        delta = delta * (kept / size) if size > 1e-12 else np.zeros(2)
+        self.step = self.step + self._step_alpha * (delta * (3.0 - 2.0 * phase) * phase * phase - self.step)
+        return self.step
+
     def rows(self, ctx: StepContext) -> list[TaskRows]:
         if ctx.feet_down[self.side]:
+            self.step = np.zeros(2)  # landed: the next swing plans its own
             return []
         m, d, ref, s = ctx.model, ctx.data, ctx.ref, ctx.s
         b = ref.body_ids[self.body]
         self._jac.body(m, d, b)
         target = s[self.body + ".pos"].copy()
         target[:2] += self.placement(ctx)
+        if self.step_max_m > 0:
+            target[:2] += self.capture_step(ctx)
         phase = ref.swing_phase[ctx.frame, self.side]
         if np.isfinite(phase):
             target[2] += self.clearance_m * np.sin(np.pi * phase)
