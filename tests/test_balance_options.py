@@ -336,6 +336,26 @@ def test_capture_point_stepping_moves_the_landing_foot_toward_the_predicted_capt
         ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
         ctl.task_rows(ctl.context(data, t))
         np.testing.assert_allclose(ctl.tasks[3].step, expect, atol=1e-9)
+    # Drifting right, over the stance foot: the left foot steps inward (right), unless that is capped.
+    qvel[1] = -0.05
+    data = _state(motor, qvel=qvel)
+    inward = {}
+    for cap in (1.0, 0.01):
+        cfg = BalanceConfig(**kw, step_max_m=0.1, step_tau_s=1e-9, step_inward_max_m=cap)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        ctl.task_rows(ctl.context(data, t))
+        inward[cap] = -ctl.tasks[3].step[1]  # the pelvis's left is +Y at the stand's pose
+    assert inward[1.0] > 0.01 and inward[0.01] == pytest.approx(0.01 * share, abs=1e-6)
+    # Without the sole test the step is the capture-point error as the pendulum grows it by touch-down.
+    cfg = BalanceConfig(**kw, step_max_m=0.5, step_tau_s=1e-9, step_sole=False)
+    ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+    ctx = ctl.context(data, t)
+    ctl.task_rows(ctx)
+    w = np.sqrt(9.81 / ctx.s["com"][2])
+    left_s = (ctl.ref.landing_frame[ctx.frame, 1] - ctx.frame) / ctl.ref.fps
+    error = ctx.com[:2] + ctx.com_vel[:2] / w - ctx.s["com"][:2] - ctx.s["com_vel"][:2] / w
+    assert error[1] == pytest.approx(-0.05 / w, rel=0.05)  # the drift's own capture-point offset
+    np.testing.assert_allclose(ctl.tasks[3].step, share * error * np.exp(w * left_s), atol=1e-9)
 
 
 def test_a_centre_of_pressure_at_the_sole_edge_lets_the_trunk_go(motor):

@@ -161,21 +161,31 @@ class BalanceConfig:
             of the place_* feedback). step_margin_m: the sole is shrunk by this for that test;
             step_tau_s: the adjustment is re-planned every control step and low-passed so;
             step_deadband_m: the first this much of it is dropped (the step-to-step wobble of a
-            tracked walk: its predicted capture point is 5-14 cm off the reference's before each
-            touch-down). Measured on the 28 Bandai walks (17 within the bounds with it off):
-            step_max_m 0.15 with no dead band loses 5 of the first 8 that complete without it
-            (back angry, not-confident, sad, left happy, not-confident; the batch was stopped at
-            11 of 28), as it does with com_follows_feet 1.0 too; dead band 0.05 m: 16 (forwards
-            proud completes; back angry and left not-confident fall); 0.08 m: 17, not the same
-            17 (left tired and forwards proud complete; back and left not-confident fall); 0.10 m:
-            15 (left tired completes; back angry loses tracking, back and left not-confident
-            fall). Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (first 5 s): 200 N
+            tracked walk: its capture point is 5-15 cm off the reference's at times in walks that
+            complete); step_inward_max_m: its part toward the other foot (across the pelvis) is
+            capped at this (a crossing step; 1.0: no cap); step_sole: False drops the sole test,
+            the step is then the predicted error xi_td - xi_ref_td itself.
+            Measured on the 28 Bandai walks (17 within the bounds with it off), step_max_m 0.15:
+            no dead band: 5 of the first 8 that complete without it are lost (back angry,
+            not-confident, sad, left happy, not-confident; stopped at 11 of 28); the same with
+            com_follows_feet 1.0: 5 of the first 9 (left normal instead of left happy; stopped at
+            13). Dead band 0.05 m: 16 (forwards proud completes; back angry and left
+            not-confident fall); 0.08 m: 17, not the same 17 (left tired and forwards proud
+            complete; back and left not-confident fall); 0.10 m: 15 (left tired completes; back
+            angry loses tracking, back and left not-confident fall); 0.08 m with
+            step_inward_max_m 0: the same 17 as without that cap; 0.08 m with step_sole False: 15
+            (left tired completes; back angry, back and left not-confident fall); 0.08 m with
+            hip_edge_m 0.005 and hip_weight_scale 0.5: 16 (left tired, right proud and forwards
+            proud complete; back angry, back and left not-confident and left happy fall).
+            Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (its first 5 s): 200 N
             (~0.3 BW) to the left: off, lost tracking at 4.4 s; 0.15 m with dead band 0.05 m,
             completed (52 mm root-relative, over the 40 mm bound); 150 N forward: both complete
             (23 / 27 mm). Without a dead band, of 200 N left, 120 N left, 150 N right, 150 N
             forward and back it rescued only the push to the right and lost two that complete
             off. In the Bandai falls it does not catch, the capture point is already 13-20 cm
-            off across the path when the step reaches its cap, and the next steps saturate too.
+            off across the path when the step reaches its cap, and the next steps saturate too;
+            the back and left not-confident walks, lost by every variant, carry 11-15 cm capture-
+            point errors that they recover from without it.
         hip_edge_m: a trunk strategy (0: off): while the last solve's centre of pressure lies within
             this of its support's edge (BalanceController.cop_at_edge), the pelvis and thorax
             orientation weights are w_orient * hip_weight_scale, so the QP may turn the trunk to
@@ -249,6 +259,8 @@ class BalanceConfig:
     step_margin_m: float = 0.0
     step_tau_s: float = 0.03
     step_deadband_m: float = 0.0
+    step_inward_max_m: float = 1.0
+    step_sole: bool = True
     hip_edge_m: float = 0.0
     hip_weight_scale: float = 0.1
 

@@ -255,10 +255,12 @@ class SwingFootTask:
     def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
                  lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
                  landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
-                 step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0):
+                 step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0,
+                 step_inward_max_m: float = 1.0, step_sole: bool = True):
         self.side, self.body = side, FOOT_BODIES[side]
         self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
         self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
+        self.step_inward_max_m, self.step_sole = step_inward_max_m, step_sole
         self._step_alpha = min(1.0, control_dt / max(step_tau_s, 1e-9))
         self.step = np.zeros(2)  # the capture-point step adjustment applied now (low-passed), m
         self.kp, self.kd, self.weight = kp, kd, weight
@@ -290,7 +292,8 @@ class SwingFootTask:
         plans; the part of xi_td outside it that the reference's own xi_ref_td does not have,
         out(xi_td) - out(xi_ref_td) with out(x) = x - (x clipped into the sole, step_margin_m inside),
         is the step: the moved foot's sole then holds the predicted capture point as the reference's
-        held its own. Its first step_deadband_m is dropped, the rest capped at step_max_m; re-planned every control step through the swing and
+        held its own (with step_sole False, the step is the predicted error xi_td - xi_ref_td itself). Its first step_deadband_m is dropped, the rest capped at step_max_m, and its
+        part toward the other foot (across the pelvis) at step_inward_max_m; re-planned every control step through the swing and
         low-passed (step_tau_s); the swing target carries the share s(phase) = 3 p^2 - 2 p^3 of it
         (none at lift-off, where T is longest and the prediction least sure, all of it at touch-down),
         so the foot's path bends smoothly toward the new landing point. A late landing (scheduled
@@ -306,13 +309,24 @@ class SwingFootTask:
         err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
         xi_ref_td = ref.com[land, :2] + ref.com_vel[land, :2] / w
         xi_td = xi_ref_td + err * np.exp(w * left_s)
-        sole = ref.corner_xy[land, 2 * self.side:2 * self.side + 2].reshape(-1, 2)
-        delta = ((xi_td - clip_to_support(xi_td, sole, self.step_margin_m))
-                 - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.step_margin_m)))
+        if self.step_sole:
+            sole = ref.corner_xy[land, 2 * self.side:2 * self.side + 2].reshape(-1, 2)
+            delta = ((xi_td - clip_to_support(xi_td, sole, self.step_margin_m))
+                     - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.step_margin_m)))
+        else:
+            delta = xi_td - xi_ref_td
         size = float(np.linalg.norm(delta))
         # A dead band: the first step_deadband_m of it is the ordinary step-to-step wobble of a tracked walk.
         kept = min(max(size - self.step_deadband_m, 0.0), self.step_max_m)
         delta = delta * (kept / size) if size > 1e-12 else np.zeros(2)
+        # Toward the other foot (across the pelvis, the foot's own side the other way) at most step_inward_max_m.
+        axis = ctx.data.xmat[ref.body_ids[HUMANOID_ROOT_BODY]].reshape(3, 3)[:2, 1]  # the pelvis's left
+        norm = float(np.linalg.norm(axis))
+        if norm > 1e-9:
+            inward = axis / norm * (1.0 if self.side == 0 else -1.0)  # the right foot's inward is to the left
+            excess = float(delta @ inward) - self.step_inward_max_m
+            if excess > 0:
+                delta = delta - excess * inward
         self.step = self.step + self._step_alpha * (delta * (3.0 - 2.0 * phase) * phase * phase - self.step)
         return self.step
 
