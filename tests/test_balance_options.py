@@ -356,6 +356,12 @@ def test_capture_point_stepping_moves_the_landing_foot_toward_the_predicted_capt
     error = ctx.com[:2] + ctx.com_vel[:2] / w - ctx.s["com"][:2] - ctx.s["com_vel"][:2] / w
     assert error[1] == pytest.approx(-0.05 / w, rel=0.05)  # the drift's own capture-point offset
     np.testing.assert_allclose(ctl.tasks[3].step, share * error * np.exp(w * left_s), atol=1e-9)
+    # A shorter prediction horizon grows it less.
+    cfg = cfg.replace(step_horizon_s=0.05)
+    ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+    ctl.task_rows(ctl.context(data, t))
+    assert left_s > 0.1
+    np.testing.assert_allclose(ctl.tasks[3].step, share * error * np.exp(w * 0.05), atol=1e-9)
 
 
 def test_a_centre_of_pressure_at_the_sole_edge_lets_the_trunk_go(motor):

@@ -164,7 +164,8 @@ class BalanceConfig:
             tracked walk: its capture point is 5-15 cm off the reference's at times in walks that
             complete); step_inward_max_m: its part toward the other foot (across the pelvis) is
             capped at this (a crossing step; 1.0: no cap); step_sole: False drops the sole test,
-            the step is then the predicted error xi_td - xi_ref_td itself.
+            the step is then the predicted error xi_td - xi_ref_td itself; step_horizon_s: the
+            prediction's swing time left is at most this (1.0: the whole swing).
             Measured on the 28 Bandai walks (17 within the bounds with it off), step_max_m 0.15:
             no dead band: 5 of the first 8 that complete without it are lost (back angry,
             not-confident, sad, left happy, not-confident; stopped at 11 of 28); the same with
@@ -176,7 +177,9 @@ class BalanceConfig:
             step_inward_max_m 0: the same 17 as without that cap; 0.08 m with step_sole False: 15
             (left tired completes; back angry, back and left not-confident fall); 0.08 m with
             hip_edge_m 0.005 and hip_weight_scale 0.5: 16 (left tired, right proud and forwards
-            proud complete; back angry, back and left not-confident and left happy fall).
+            proud complete; back angry, back and left not-confident and left happy fall); 0.08 m
+            with step_horizon_s 0.15: 16 (left tired and forwards proud complete; back angry, back
+            and left not-confident fall).
             Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (its first 5 s): 200 N
             (~0.3 BW) to the left: off, lost tracking at 4.4 s; 0.15 m with dead band 0.05 m,
             completed (52 mm root-relative, over the 40 mm bound); 150 N forward: both complete
@@ -261,6 +264,7 @@ class BalanceConfig:
     step_deadband_m: float = 0.0
     step_inward_max_m: float = 1.0
     step_sole: bool = True
+    step_horizon_s: float = 1.0
     hip_edge_m: float = 0.0
     hip_weight_scale: float = 0.1
 

@@ -97,7 +97,7 @@ class BalanceController:
                             c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m,
                             c.landing_speed_mps, c.step_max_m, c.step_margin_m, c.step_tau_s,
                             1.0 / c.control_hz, c.step_deadband_m, c.step_inward_max_m,
-                            c.step_sole) for s in range(2)),
+                            c.step_sole, c.step_horizon_s) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),

@@ -256,11 +256,11 @@ class SwingFootTask:
                  lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
                  landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
                  step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0,
-                 step_inward_max_m: float = 1.0, step_sole: bool = True):
+                 step_inward_max_m: float = 1.0, step_sole: bool = True, step_horizon_s: float = 1.0):
         self.side, self.body = side, FOOT_BODIES[side]
         self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
         self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
-        self.step_inward_max_m, self.step_sole = step_inward_max_m, step_sole
+        self.step_inward_max_m, self.step_sole, self.step_horizon_s = step_inward_max_m, step_sole, step_horizon_s
         self._step_alpha = min(1.0, control_dt / max(step_tau_s, 1e-9))
         self.step = np.zeros(2)  # the capture-point step adjustment applied now (low-passed), m
         self.kp, self.kd, self.weight = kp, kd, weight
@@ -287,8 +287,8 @@ class SwingFootTask:
         The divergent component of motion xi = c + v / w (w = sqrt(g / z)) of the body and of the
         reference now, the reference's at this swing's touch-down (ControlReference.landing_frame),
         and the body's predicted there: xi_td = xi_ref_td + (xi - xi_ref) exp(w T), T the swing time
-        left (the error grows so on the inverted pendulum while the centre of pressure follows the
-        reference's). The landing foot's reference sole at touch-down is the support the reference
+        left, at most step_horizon_s (the error grows so on the inverted pendulum while the centre
+        of pressure follows the reference's). The landing foot's reference sole at touch-down is the support the reference
         plans; the part of xi_td outside it that the reference's own xi_ref_td does not have,
         out(xi_td) - out(xi_ref_td) with out(x) = x - (x clipped into the sole, step_margin_m inside),
         is the step: the moved foot's sole then holds the predicted capture point as the reference's
@@ -305,7 +305,7 @@ class SwingFootTask:
             return self.step
         phase = float(ref.swing_phase[k, self.side])
         w = np.sqrt(-GRAVITY[2] / max(float(s["com"][2]), 0.2))
-        left_s = max(land - k, 0) / ref.fps
+        left_s = min(max(land - k, 0) / ref.fps, self.step_horizon_s)
         err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
         xi_ref_td = ref.com[land, :2] + ref.com_vel[land, :2] / w
         xi_td = xi_ref_td + err * np.exp(w * left_s)
