@@ -179,7 +179,8 @@ class BalanceConfig:
             hip_edge_m 0.005 and hip_weight_scale 0.5: 16 (left tired, right proud and forwards
             proud complete; back angry, back and left not-confident and left happy fall); 0.08 m
             with step_horizon_s 0.15: 16 (left tired and forwards proud complete; back angry, back
-            and left not-confident fall).
+            and left not-confident fall); step_max_m 0.08 with dead band 0.08 m: 16 (left tired
+            completes; back and left not-confident fall).
             Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (its first 5 s): 200 N
             (~0.3 BW) to the left: off, lost tracking at 4.4 s; 0.15 m with dead band 0.05 m,
             completed (52 mm root-relative, over the 40 mm bound); 150 N forward: both complete
