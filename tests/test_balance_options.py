@@ -398,3 +398,38 @@ def test_each_swing_frame_knows_its_touch_down(motor):
         assert np.all(cref.landing_frame[up, side] == up[-1] + 1)  # it lands on the first frame down again
         down = np.setdiff1d(np.arange(frames), up)
         assert np.all(cref.landing_frame[down, side] == -1)
+
+
+def test_a_lasting_centre_of_mass_error_is_integrated_and_stepped_against(motor):
+    frames = 60
+    contacts, kw = _left_foot_in_the_air_schedule(motor, frames)
+    t = 0.5 * (frames - 1) / 120.0  # mid-swing of the left foot
+    q = motor.qpos0.copy()
+    q[1] += 0.03  # the whole body 3 cm left of its reference, at rest: a drift that lasts
+    data = _state(motor, q)
+    calls = 200
+    targets, drifts, coms = {}, {}, {}
+    for name, extra in (("off", {}), ("lat", dict(place_int_lat=1.0)), ("capped", dict(place_int_lat=10.0)),
+                        ("fwd", dict(place_int_fwd=1.0)), ("com", dict(com_int=0.5))):
+        cfg = BalanceConfig(**kw, drift_tau_s=0.5, drift_max_m=0.05, **extra)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        for _ in range(calls):  # one context per control step, as compute() makes them
+            ctx = ctl.context(data, t)
+        targets[name] = {r.name: r for r in ctl.task_rows(ctx)}["left_foot_swing_position"].target
+        drifts[name], coms[name] = ctx.drift, ctx.s["com"][:2].copy()
+        ref_com = ctl.ref.sample(t)["com"][:2]
+    a = (1.0 / BalanceConfig().control_hz) / 0.5
+    expect = 0.03 * (1 - (1 - a) ** calls)  # the leaky integrator's step response
+    np.testing.assert_allclose(drifts["off"], 0.0)  # nothing integrates unless an option reads it
+    assert drifts["lat"][1] == pytest.approx(expect, rel=0.02) and abs(drifts["lat"][0]) < 0.1 * expect
+    kp = BalanceConfig().swing_kp
+    # Stepped against: the swing target moves left by the drift (gain 1), at most drift_max_m.
+    lift = (targets["lat"] - targets["off"]) / kp
+    assert lift[1] == pytest.approx(drifts["lat"][1], rel=0.05) and abs(lift[0]) < 0.1 * lift[1]
+    assert (targets["capped"] - targets["off"])[1] / kp == pytest.approx(0.05, rel=0.05)
+    # Along the heading the drift is ~nothing, so forward integral placement moves little.
+    assert abs((targets["fwd"] - targets["off"])[:2]).max() / kp < 0.1 * lift[1]
+    # The COM target moves against the drift (to the right) by com_int of it; without the option it is the reference's.
+    np.testing.assert_allclose(coms["off"], ref_com)
+    np.testing.assert_allclose(coms["com"], ref_com - 0.5 * drifts["com"], atol=1e-12)
+    assert drifts["com"][1] == pytest.approx(expect, rel=0.02)

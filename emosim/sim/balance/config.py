@@ -155,6 +155,15 @@ class BalanceConfig:
         place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
             these gains times the centre-of-mass position (m) and velocity (m/s) error.
         place_fwd_pos, place_fwd_vel: the same along the heading.
+        drift_tau_s, drift_max_m: the lasting centre-of-mass error (the drift): a leaky integrator,
+            d += dt / drift_tau_s * (e - d), of the horizontal error e = com - com target (the
+            reference's, moved by com_follows_feet where that is on), so a wobble that changes
+            sign from step to step averages out and a slow drift that lasts a second or more does
+            not. Each use of it below is capped at drift_max_m.
+        place_int_lat, place_int_fwd: integral foot placement (0: off): the swing foot target
+            moves by these gains times the drift across / along the heading (on top of place_*).
+        com_int: the centre-of-mass target moves against the drift by this fraction of it (0: off),
+            so the stance leg pushes harder against an error that lasts.
         step_max_m: capture-point stepping (0: off): the swing foot's landing target moves, by at
             most this, so that its sole at touch-down holds the body's predicted capture point
             where the reference's sole holds the reference's (SwingFootTask.capture_step; on top
@@ -268,6 +277,11 @@ class BalanceConfig:
     step_horizon_s: float = 1.0
     hip_edge_m: float = 0.0
     hip_weight_scale: float = 0.1
+    drift_tau_s: float = 1.5
+    drift_max_m: float = 0.05
+    place_int_lat: float = 0.0
+    place_int_fwd: float = 0.0
+    com_int: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

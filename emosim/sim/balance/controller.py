@@ -97,7 +97,8 @@ class BalanceController:
                             c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m,
                             c.landing_speed_mps, c.step_max_m, c.step_margin_m, c.step_tau_s,
                             1.0 / c.control_hz, c.step_deadband_m, c.step_inward_max_m,
-                            c.step_sole, c.step_horizon_s) for s in range(2)),
+                            c.step_sole, c.step_horizon_s, c.place_int_lat, c.place_int_fwd,
+                            c.drift_max_m) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
@@ -113,6 +114,7 @@ class BalanceController:
         self.solve_seconds = 0.0
         self._warm: tuple[int, np.ndarray] | None = None
         self._com_offset = np.zeros(2)
+        self.drift = np.zeros(2)  # the lasting centre-of-mass error (BalanceConfig.drift_tau_s)
         self._control_dt = 1.0 / config.control_hz
         self._clock: tuple[float, float] | None = None  # (simulation time, reference time) of the last step
         self._rate = 1.0
@@ -273,9 +275,20 @@ class BalanceController:
             self._com_offset += a * (self.config.com_follows_feet * offset - self._com_offset)
         sample["com"] = sample["com"].copy()
         sample["com"][:2] += self._com_offset
+        com = data.subtree_com[self.root].copy()
+        c = self.config
+        if c.place_int_lat > 0 or c.place_int_fwd > 0 or c.com_int > 0:
+            # A leaky integrator of the error from the target the placement and the COM task read.
+            a = min(1.0, self._control_dt / max(c.drift_tau_s, 1e-9))
+            self.drift += a * (com[:2] - sample["com"][:2] - self.drift)
+            if c.com_int > 0:
+                shift = c.com_int * self.drift
+                size = float(np.linalg.norm(shift))
+                if size > c.drift_max_m:
+                    shift *= c.drift_max_m / size
+                sample["com"][:2] -= shift
         return StepContext(m, data, ref, frame, sample, feet > 0, feet, points, bodies, landing, landing_bodies,
-                           jc, jc_dot_qd, basis,
-                           data.subtree_com[self.root].copy(), self._comp @ data.qvel, angmom)
+                           jc, jc_dot_qd, basis, com, self._comp @ data.qvel, angmom, self.drift.copy())
 
     # ------------------------------------------------------------------ QP
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:

@@ -42,6 +42,8 @@ class StepContext:
         com, com_vel: whole-body centre of mass and its velocity, world.
         angmom: (3,) the body's angular momentum about its centre of mass, world, kg m^2/s (zeros
             unless the angular-momentum task is on: computing it costs a pass over the bodies).
+        drift: (2,) the lasting horizontal centre-of-mass error, world, m (BalanceConfig.drift_tau_s;
+            zeros unless an integral option is on).
     """
 
     model: mujoco.MjModel
@@ -61,6 +63,7 @@ class StepContext:
     com: np.ndarray
     com_vel: np.ndarray
     angmom: np.ndarray
+    drift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
 
 
@@ -248,7 +251,8 @@ class SwingFootTask:
 
     Foot placement (the QP alone cannot move where a foot lands): the target moves with the
     centre-of-mass error, `lat_pos` / `lat_vel` across the heading and `fwd_pos` / `fwd_vel`
-    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference). Clearance adds
+    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference), plus `int_lat` /
+    `int_fwd` times the lasting error (StepContext.drift), each part capped at `int_max_m`. Clearance adds
     `clearance_m` * sin(pi phase) to the target height over the swing.
     """
 
@@ -256,8 +260,10 @@ class SwingFootTask:
                  lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
                  landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
                  step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0,
-                 step_inward_max_m: float = 1.0, step_sole: bool = True, step_horizon_s: float = 1.0):
+                 step_inward_max_m: float = 1.0, step_sole: bool = True, step_horizon_s: float = 1.0,
+                 int_lat: float = 0.0, int_fwd: float = 0.0, int_max_m: float = 0.05):
         self.side, self.body = side, FOOT_BODIES[side]
+        self.int_gains, self.int_max_m = (int_lat, int_fwd), int_max_m
         self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
         self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
         self.step_inward_max_m, self.step_sole, self.step_horizon_s = step_inward_max_m, step_sole, step_horizon_s
@@ -279,7 +285,14 @@ class SwingFootTask:
         lat = np.array([-fwd[1], fwd[0]])
         e = ctx.com[:2] - s["com"][:2]
         v = ctx.com_vel[:2] - s["com_vel"][:2]
-        return fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
+        offset = fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
+        int_lat, int_fwd = self.int_gains
+        if int_lat > 0 or int_fwd > 0:
+            # Integral placement: a drift that lasts is stepped against (each part capped).
+            cap = self.int_max_m
+            offset = offset + (fwd * np.clip(int_fwd * (fwd @ ctx.drift), -cap, cap)
+                               + lat * np.clip(int_lat * (lat @ ctx.drift), -cap, cap))
+        return offset
 
     def capture_step(self, ctx: StepContext) -> np.ndarray:
         """(2,) capture-point step adjustment of the landing target, m (step_max_m > 0).
