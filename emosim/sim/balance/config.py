@@ -169,18 +169,19 @@ class BalanceConfig:
             forwards proud (but com_int), and loses two to five of back angry, back not-confident,
             left happy, left not-confident, right not-confident and forwards tired: place_int_lat
             1.0: 15, 0.5: 14, 1.0 with cap 0.02 m: 15; place_int_fwd 1.0: 16, with cap 0.02 m: 16,
-            tau 0.5 s: 15, tau 3 s: 16; com_int 0.5: 15; com_follows_feet 0.2 alone: 14, with
-            place_int_fwd 1.0: 16, with place_int_lat 1.0: 15. So they stay off. Why: the drift does
-            not tell the falls from the walks that complete (tau 1.5 s, default gains). Up to 1 s
-            before the fall it stays under 2.5 cm in right proud, back proud, left sad and right sad
-            (forwards proud: 7 cm across), while walks that complete carry a lasting error of 3-6 cm
-            (back angry 3.7 cm along, left not-confident 4.1 and back not-confident 6.2 cm across);
-            the falls' error grows in their last second, faster than an integrator of 0.5-3 s acts,
-            and no dead band separates the two. The feet do land off their reference footprints, by
-            0.4-1.0 (mostly 0.8-1.0) of the centre-of-mass error across (right proud at 1.4 / 2.4 s:
-            foot 3.0 / 12.7 cm, centre of mass 3.0 / 15.4 cm; forwards proud at 3.6 / 4.5 / 5.1 s:
-            2.6 / 10.0 / 19.2 cm against 6.6 / 12.0 / 23.9 cm), the support following the body; left
-            sad falls forward instead (the centre of mass 21 cm ahead at 1.1 s, its foot 4 cm).
+            tau 0.5 s: 15, tau 3 s: 16 (with cap 0.02 m: 16), with place_int_lat 1.0: 14; com_int
+            0.5: 15; com_follows_feet 0.2 alone: 14, with place_int_fwd 1.0: 16, with place_int_lat
+            1.0: 15. So they stay off. Why: the drift does not tell the falls from the walks that
+            complete (tau 1.5 s, default gains). Up to 1 s before the fall it stays under 2.5 cm in
+            right proud, back proud, left sad and right sad (forwards proud: 7 cm across), while
+            walks that complete carry a lasting error of 3-6 cm (back angry 3.7 cm along, left
+            not-confident 4.1 and back not-confident 6.2 cm across); the falls' error grows in their
+            last second, faster than an integrator of 0.5-3 s acts, and no dead band separates the
+            two. The feet do land off their reference footprints, by 0.4-1.0 (mostly 0.8-1.0) of the
+            centre-of-mass error across (right proud at 1.4 / 2.4 s: foot 3.0 / 12.7 cm, centre of
+            mass 3.0 / 15.4 cm; forwards proud at 3.6 / 4.5 / 5.1 s: 2.6 / 10.0 / 19.2 cm against
+            6.6 / 12.0 / 23.9 cm), the support following the body; left sad falls forward instead
+            (the centre of mass 21 cm ahead at 1.1 s, its foot 4 cm).
         step_max_m: capture-point stepping (0: off): the swing foot's landing target moves, by at
             most this, so that its sole at touch-down holds the body's predicted capture point
             where the reference's sole holds the reference's (SwingFootTask.capture_step; on top
