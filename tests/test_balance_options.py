@@ -1,5 +1,6 @@
 """The balance controller's optional mechanisms (all off by default): sensed landing,
-late-landing depth and touch-down speed, stance-gap bridging, capture-point (DCM) feedback and
+late-landing depth and touch-down speed, stance-gap bridging, capture-point stepping, the trunk
+let go at the sole's edge, capture-point (DCM) feedback and
 the reference clock (phase adaptation ahead and behind, its return, waiting for a landing)
 with the rollouts it warps. Each test checks the
 behaviour the option exists for, against the same state without it."""
@@ -286,7 +287,149 @@ def test_option_ranges_are_checked():
     from emosim.errors import ConfigError
 
     for bad in (dict(sensed_phase=1.5), dict(phase_max_rate=2.0), dict(late_depth_m=-0.01), dict(dcm_gain=-1.0),
-                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0),
+                dict(landing_speed_mps=-0.1), dict(phase_slow_rate=1.0), dict(step_max_m=-0.1),
+                dict(step_deadband_m=-0.01), dict(hip_edge_m=-0.005),
                 dict(phase_wait_landing=True, phase_slow_rate=0.0)):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             BalanceConfig(**bad)
+
+
+def test_capture_point_stepping_moves_the_landing_foot_toward_the_predicted_capture_point(motor):
+    frames = 60
+    contacts, kw = _left_foot_in_the_air_schedule(motor, frames)
+    t = 0.5 * (frames - 1) / 120.0  # mid-swing of the left foot (its swing lasts the whole clip)
+    rows, steps = {}, {}
+    for vy in (0.0, 0.05, 3.0):  # the whole body drifting left (+Y, over the swing foot) at vy
+        qvel = np.zeros(motor.nv)
+        qvel[1] = vy
+        data = _state(motor, qvel=qvel)
+        for cap in (0.0, 0.1):
+            cfg = BalanceConfig(**kw, step_max_m=cap, step_tau_s=1e-9)  # no low-pass: the step at once
+            ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+            ctx = ctl.context(data, t)
+            assert ctx.feet_down.tolist() == [True, False]
+            # A swing that lasts to the clip's end lands on its last frame; a foot down has none.
+            assert np.all(ctl.ref.landing_frame[:, 1] == ctl.ref.T - 1) and np.all(ctl.ref.landing_frame[:, 0] == -1)
+            rows[vy, cap] = {r.name: r for r in ctl.task_rows(ctx)}["left_foot_swing_position"].target
+            steps[vy, cap] = ctl.tasks[3].step.copy()
+            phase = ctl.ref.swing_phase[ctx.frame, 1]
+    share = (3 - 2 * phase) * phase**2
+    # At rest over the reference: the predicted capture point is the reference's, no step.
+    np.testing.assert_allclose(steps[0.0, 0.1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(rows[0.0, 0.1], rows[0.0, 0.0])
+    # Drifting left: the left foot's target moves left (outward), its share of the step at this phase.
+    small = steps[0.05, 0.1]
+    assert small[1] > 0.005 and abs(small[0]) < 0.2 * small[1]
+    assert np.linalg.norm(small) < 0.1 * share - 1e-3  # under the cap
+    np.testing.assert_allclose(rows[0.05, 0.1] - rows[0.05, 0.0], [*(BalanceConfig().swing_kp * small), 0.0], atol=1e-9)
+    # Fast: the step is capped at step_max_m (times the phase share), still leftward.
+    big = steps[3.0, 0.1]
+    assert np.linalg.norm(big) == pytest.approx(0.1 * share) and big[1] > 0.9 * np.linalg.norm(big)
+    # Off: no step whatever the drift.
+    np.testing.assert_allclose(steps[3.0, 0.0], 0.0)
+    # A dead band takes its width off the step (here all of the small drift's).
+    qvel = np.zeros(motor.nv)
+    qvel[1] = 0.05
+    data = _state(motor, qvel=qvel)
+    for band, expect in ((0.5 * np.linalg.norm(small) / share, 0.5 * small), (np.linalg.norm(small) / share + 0.01, 0 * small)):
+        cfg = BalanceConfig(**kw, step_max_m=0.1, step_tau_s=1e-9, step_deadband_m=band)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        ctl.task_rows(ctl.context(data, t))
+        np.testing.assert_allclose(ctl.tasks[3].step, expect, atol=1e-9)
+    # Drifting right, over the stance foot: the left foot steps inward (right), unless that is capped.
+    qvel[1] = -0.05
+    data = _state(motor, qvel=qvel)
+    inward = {}
+    for cap in (1.0, 0.01):
+        cfg = BalanceConfig(**kw, step_max_m=0.1, step_tau_s=1e-9, step_inward_max_m=cap)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        ctl.task_rows(ctl.context(data, t))
+        inward[cap] = -ctl.tasks[3].step[1]  # the pelvis's left is +Y at the stand's pose
+    assert inward[1.0] > 0.01 and inward[0.01] == pytest.approx(0.01 * share, abs=1e-6)
+    # Without the sole test the step is the capture-point error as the pendulum grows it by touch-down.
+    cfg = BalanceConfig(**kw, step_max_m=0.5, step_tau_s=1e-9, step_sole=False)
+    ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+    ctx = ctl.context(data, t)
+    ctl.task_rows(ctx)
+    w = np.sqrt(9.81 / ctx.s["com"][2])
+    left_s = (ctl.ref.landing_frame[ctx.frame, 1] - ctx.frame) / ctl.ref.fps
+    error = ctx.com[:2] + ctx.com_vel[:2] / w - ctx.s["com"][:2] - ctx.s["com_vel"][:2] / w
+    assert error[1] == pytest.approx(-0.05 / w, rel=0.05)  # the drift's own capture-point offset
+    np.testing.assert_allclose(ctl.tasks[3].step, share * error * np.exp(w * left_s), atol=1e-9)
+    # A shorter prediction horizon grows it less.
+    cfg = cfg.replace(step_horizon_s=0.05)
+    ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+    ctl.task_rows(ctl.context(data, t))
+    assert left_s > 0.1
+    np.testing.assert_allclose(ctl.tasks[3].step, share * error * np.exp(w * 0.05), atol=1e-9)
+
+
+def test_a_centre_of_pressure_at_the_sole_edge_lets_the_trunk_go(motor):
+    cref = ControlReference(motor, _standing(motor, 30), 120.0, None, BalanceConfig())
+    qvel = np.zeros(motor.nv)
+    qvel[0] = 0.8  # sliding forward at 0.8 m/s over a stand: braking needs the toes' edge and more
+    for vx, edge in ((0.0, False), (0.8, True)):
+        qvel[0] = vx
+        data = _state(motor, qvel=qvel)
+        spin = {}
+        for hip in (0.0, 0.005):
+            cfg = BalanceConfig(hip_edge_m=hip, hip_weight_scale=0.1)
+            ctl = BalanceController(motor, cref, cfg)
+            ctl.compute(data, 0.05)  # the first solve finds the centre of pressure
+            assert ctl.cop_at_edge() == (edge and hip > 0)  # within hip_edge_m of the edge (0: never)
+            ctl.compute(data, 0.05)
+            assert ctl.tasks[0].weight == pytest.approx(cfg.w_orient * (0.1 if edge and hip else 1.0))
+            assert ctl.edge_steps == (1 if edge and hip else 0)
+            spin[hip] = float(np.linalg.norm(ctl.last["qdd"][3:6]))  # the pelvis's planned angular acceleration
+        if edge:
+            assert spin[0.005] > 1.5 * spin[0.0]  # the QP now buys braking by turning the trunk
+        else:
+            assert spin[0.005] == pytest.approx(spin[0.0])
+
+
+def test_each_swing_frame_knows_its_touch_down(motor):
+    frames = 120
+    q = _standing(motor, frames)
+    q[30:50, 2] += 0.03  # both feet up for 20 frames (a hop): a swing from 30 to 49, down again at 50
+    cref = ControlReference(motor, q, 120.0, None, BalanceConfig(cutoff_hz=50.0))
+    for side in range(2):
+        up = np.flatnonzero(np.isfinite(cref.swing_phase[:, side]))
+        assert up.size and np.all(np.diff(up) == 1)  # one swing
+        assert np.all(cref.landing_frame[up, side] == up[-1] + 1)  # it lands on the first frame down again
+        down = np.setdiff1d(np.arange(frames), up)
+        assert np.all(cref.landing_frame[down, side] == -1)
+
+
+def test_a_lasting_centre_of_mass_error_is_integrated_and_stepped_against(motor):
+    frames = 60
+    contacts, kw = _left_foot_in_the_air_schedule(motor, frames)
+    t = 0.5 * (frames - 1) / 120.0  # mid-swing of the left foot
+    q = motor.qpos0.copy()
+    q[1] += 0.03  # the whole body 3 cm left of its reference, at rest: a drift that lasts
+    data = _state(motor, q)
+    calls = 200
+    targets, drifts, coms = {}, {}, {}
+    for name, extra in (("off", {}), ("lat", dict(place_int_lat=1.0)), ("capped", dict(place_int_lat=10.0)),
+                        ("fwd", dict(place_int_fwd=1.0)), ("com", dict(com_int=0.5))):
+        cfg = BalanceConfig(**kw, drift_tau_s=0.5, drift_max_m=0.05, **extra)
+        ctl = BalanceController(motor, ControlReference(motor, _standing(motor, frames), 120.0, contacts, cfg), cfg)
+        for _ in range(calls):  # one context per control step, as compute() makes them
+            ctx = ctl.context(data, t)
+        targets[name] = {r.name: r for r in ctl.task_rows(ctx)}["left_foot_swing_position"].target
+        drifts[name], coms[name] = ctx.drift, ctx.s["com"][:2].copy()
+        ref_com = ctl.ref.sample(t)["com"][:2]
+    a = (1.0 / BalanceConfig().control_hz) / 0.5
+    expect = 0.03 * (1 - (1 - a) ** calls)  # the leaky integrator's step response
+    np.testing.assert_allclose(drifts["off"], 0.0)  # nothing integrates unless an option reads it
+    assert drifts["lat"][1] == pytest.approx(expect, rel=0.02) and abs(drifts["lat"][0]) < 0.1 * expect
+    kp = BalanceConfig().swing_kp
+    # Stepped against: the swing target moves left by the drift (gain 1), at most drift_max_m.
+    lift = (targets["lat"] - targets["off"]) / kp
+    assert lift[1] == pytest.approx(drifts["lat"][1], rel=0.05) and abs(lift[0]) < 0.1 * lift[1]
+    assert (targets["capped"] - targets["off"])[1] / kp == pytest.approx(0.05, rel=0.05)
+    # Along the heading the drift is ~nothing, so forward integral placement moves little.
+    assert abs((targets["fwd"] - targets["off"])[:2]).max() / kp < 0.1 * lift[1]
+    # The COM target moves against the drift (to the right) by com_int of it; without the option it is the reference's.
+    np.testing.assert_allclose(coms["off"], ref_com)
+    np.testing.assert_allclose(coms["com"], ref_com - 0.5 * drifts["com"], atol=1e-12)
+    assert drifts["com"][1] == pytest.approx(expect, rel=0.02)

@@ -155,6 +155,78 @@ class BalanceConfig:
         place_lat_pos, place_lat_vel: lateral foot placement: the swing foot target moves by
             these gains times the centre-of-mass position (m) and velocity (m/s) error.
         place_fwd_pos, place_fwd_vel: the same along the heading.
+        drift_tau_s, drift_max_m: the lasting centre-of-mass error (the drift): a leaky integrator,
+            d += dt / drift_tau_s * (e - d), of the horizontal error e = com - com target (the
+            reference's, moved by com_follows_feet where that is on), so a wobble that changes
+            sign from step to step averages out and a slow drift that lasts a second or more does
+            not. Each use of it below is capped at drift_max_m.
+        place_int_lat, place_int_fwd: integral foot placement (0: off): the swing foot target
+            moves by these gains times the drift across / along the heading (on top of place_*).
+        com_int: the centre-of-mass target moves against the drift by this fraction of it (0: off),
+            so the stance leg pushes harder against an error that lasts.
+            Measured on the 28 Bandai walks (17 within the bounds with all off; tau 1.5 s, cap
+            0.05 m unless said): every setting completes left tired (but com_follows_feet alone) and
+            forwards proud (but com_int), and loses two to five of back angry, back not-confident,
+            left happy, left not-confident, right not-confident and forwards tired: place_int_lat
+            1.0: 15, 0.5: 14, 1.0 with cap 0.02 m: 15; place_int_fwd 1.0: 16, with cap 0.02 m: 16,
+            tau 0.5 s: 15, tau 3 s: 16 (with cap 0.02 m: 16), with place_int_lat 1.0: 14; com_int
+            0.5: 15; com_follows_feet 0.2 alone: 14, with place_int_fwd 1.0: 16, with place_int_lat
+            1.0: 15. So they stay off. Why: the drift does not tell the falls from the walks that
+            complete (tau 1.5 s, default gains). Up to 1 s before the fall it stays under 2.5 cm in
+            right proud, back proud, left sad and right sad (forwards proud: 7 cm across), while
+            walks that complete carry a lasting error of 3-6 cm (back angry 3.7 cm along, left
+            not-confident 4.1 and back not-confident 6.2 cm across); the falls' error grows in their
+            last second, faster than an integrator of 0.5-3 s acts, and no dead band separates the
+            two. The feet do land off their reference footprints, by 0.4-1.0 (mostly 0.8-1.0) of the
+            centre-of-mass error across (right proud at 1.4 / 2.4 s: foot 3.0 / 12.7 cm, centre of
+            mass 3.0 / 15.4 cm; forwards proud at 3.6 / 4.5 / 5.1 s: 2.6 / 10.0 / 19.2 cm against
+            6.6 / 12.0 / 23.9 cm), the support following the body; left sad falls forward instead
+            (the centre of mass 21 cm ahead at 1.1 s, its foot 4 cm).
+        step_max_m: capture-point stepping (0: off): the swing foot's landing target moves, by at
+            most this, so that its sole at touch-down holds the body's predicted capture point
+            where the reference's sole holds the reference's (SwingFootTask.capture_step; on top
+            of the place_* feedback). step_margin_m: the sole is shrunk by this for that test;
+            step_tau_s: the adjustment is re-planned every control step and low-passed so;
+            step_deadband_m: the first this much of it is dropped (the step-to-step wobble of a
+            tracked walk: its capture point is 5-15 cm off the reference's at times in walks that
+            complete); step_inward_max_m: its part toward the other foot (across the pelvis) is
+            capped at this (a crossing step; 1.0: no cap); step_sole: False drops the sole test,
+            the step is then the predicted error xi_td - xi_ref_td itself; step_horizon_s: the
+            prediction's swing time left is at most this (1.0: the whole swing).
+            Measured on the 28 Bandai walks (17 within the bounds with it off), step_max_m 0.15:
+            no dead band: 5 of the first 8 that complete without it are lost (back angry,
+            not-confident, sad, left happy, not-confident; stopped at 11 of 28); the same with
+            com_follows_feet 1.0: 5 of the first 9 (left normal instead of left happy; stopped at
+            13). Dead band 0.05 m: 16 (forwards proud completes; back angry and left
+            not-confident fall); 0.08 m: 17, not the same 17 (left tired and forwards proud
+            complete; back and left not-confident fall); 0.10 m: 15 (left tired completes; back
+            angry loses tracking, back and left not-confident fall); 0.08 m with
+            step_inward_max_m 0: the same 17 as without that cap; 0.08 m with step_sole False: 15
+            (left tired completes; back angry, back and left not-confident fall); 0.08 m with
+            hip_edge_m 0.005 and hip_weight_scale 0.5: 16 (left tired, right proud and forwards
+            proud complete; back angry, back and left not-confident and left happy fall); 0.08 m
+            with step_horizon_s 0.15: 16 (left tired and forwards proud complete; back angry, back
+            and left not-confident fall); step_max_m 0.08 with dead band 0.08 m: 16 (left tired
+            completes; back and left not-confident fall).
+            Pushes for 0.1 s at 2 s on the synthetic neutral s1 walk (its first 5 s): 200 N
+            (~0.3 BW) to the left: off, lost tracking at 4.4 s; 0.15 m with dead band 0.05 m,
+            completed (52 mm root-relative, over the 40 mm bound); 150 N forward: both complete
+            (23 / 27 mm). Without a dead band, of 200 N left, 120 N left, 150 N right, 150 N
+            forward and back it rescued only the push to the right and lost two that complete
+            off. In the Bandai falls it does not catch, the capture point is already 13-20 cm
+            off across the path when the step reaches its cap, and the next steps saturate too;
+            the back and left not-confident walks, lost by every variant, carry 11-15 cm capture-
+            point errors that they recover from without it.
+        hip_edge_m: a trunk strategy (0: off): while the last solve's centre of pressure lies within
+            this of its support's edge (BalanceController.cop_at_edge), the pelvis and thorax
+            orientation weights are w_orient * hip_weight_scale, so the QP may turn the trunk to
+            get the horizontal force the sole cannot give. The centre of pressure is at the edge
+            in 81-86 % of the solves of walks that complete (forwards normal, left angry) and in
+            73-100 % around the failures, so this is close to a lower w_orient throughout.
+            Measured on the 28 Bandai walks: hip_edge_m 0.005 with scale 0.1 loses back angry,
+            not-confident, sad and left not-confident within the first 11 (stopped at 24 of 28,
+            none gained); with 0.5: 15 (left tired, right proud and forwards proud complete; back
+            angry, back not-confident, left happy, left not-confident and forwards tired fall).
         fall_height_ratio, tilt_limit_deg: fall criteria (as in TrackConfig).
     """
 
@@ -214,6 +286,20 @@ class BalanceConfig:
     place_lat_vel: float = 0.5
     place_fwd_pos: float = 0.5
     place_fwd_vel: float = 0.2
+    step_max_m: float = 0.0
+    step_margin_m: float = 0.0
+    step_tau_s: float = 0.03
+    step_deadband_m: float = 0.0
+    step_inward_max_m: float = 1.0
+    step_sole: bool = True
+    step_horizon_s: float = 1.0
+    hip_edge_m: float = 0.0
+    hip_weight_scale: float = 0.1
+    drift_tau_s: float = 1.5
+    drift_max_m: float = 0.05
+    place_int_lat: float = 0.0
+    place_int_fwd: float = 0.0
+    com_int: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -42,6 +42,8 @@ class StepContext:
         com, com_vel: whole-body centre of mass and its velocity, world.
         angmom: (3,) the body's angular momentum about its centre of mass, world, kg m^2/s (zeros
             unless the angular-momentum task is on: computing it costs a pass over the bodies).
+        drift: (2,) the lasting horizontal centre-of-mass error, world, m (BalanceConfig.drift_tau_s;
+            zeros unless an integral option is on).
     """
 
     model: mujoco.MjModel
@@ -61,6 +63,7 @@ class StepContext:
     com: np.ndarray
     com_vel: np.ndarray
     angmom: np.ndarray
+    drift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
 
 
@@ -248,15 +251,24 @@ class SwingFootTask:
 
     Foot placement (the QP alone cannot move where a foot lands): the target moves with the
     centre-of-mass error, `lat_pos` / `lat_vel` across the heading and `fwd_pos` / `fwd_vel`
-    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference). Clearance adds
+    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference), plus `int_lat` /
+    `int_fwd` times the lasting error (StepContext.drift), each part capped at `int_max_m`. Clearance adds
     `clearance_m` * sin(pi phase) to the target height over the swing.
     """
 
     def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
                  lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
-                 landing_speed_mps: float = 0.0):
+                 landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
+                 step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0,
+                 step_inward_max_m: float = 1.0, step_sole: bool = True, step_horizon_s: float = 1.0,
+                 int_lat: float = 0.0, int_fwd: float = 0.0, int_max_m: float = 0.05):
         self.side, self.body = side, FOOT_BODIES[side]
+        self.int_gains, self.int_max_m = (int_lat, int_fwd), int_max_m
         self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
+        self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
+        self.step_inward_max_m, self.step_sole, self.step_horizon_s = step_inward_max_m, step_sole, step_horizon_s
+        self._step_alpha = min(1.0, control_dt / max(step_tau_s, 1e-9))
+        self.step = np.zeros(2)  # the capture-point step adjustment applied now (low-passed), m
         self.kp, self.kd, self.weight = kp, kd, weight
         self.clearance_m = clearance_m
         self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
@@ -273,16 +285,75 @@ class SwingFootTask:
         lat = np.array([-fwd[1], fwd[0]])
         e = ctx.com[:2] - s["com"][:2]
         v = ctx.com_vel[:2] - s["com_vel"][:2]
-        return fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
+        offset = fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
+        int_lat, int_fwd = self.int_gains
+        if int_lat > 0 or int_fwd > 0:
+            # Integral placement: a drift that lasts is stepped against (each part capped).
+            cap = self.int_max_m
+            offset = offset + (fwd * np.clip(int_fwd * (fwd @ ctx.drift), -cap, cap)
+                               + lat * np.clip(int_lat * (lat @ ctx.drift), -cap, cap))
+        return offset
+
+    def capture_step(self, ctx: StepContext) -> np.ndarray:
+        """(2,) capture-point step adjustment of the landing target, m (step_max_m > 0).
+
+        The divergent component of motion xi = c + v / w (w = sqrt(g / z)) of the body and of the
+        reference now, the reference's at this swing's touch-down (ControlReference.landing_frame),
+        and the body's predicted there: xi_td = xi_ref_td + (xi - xi_ref) exp(w T), T the swing time
+        left, at most step_horizon_s (the error grows so on the inverted pendulum while the centre
+        of pressure follows the reference's). The landing foot's reference sole at touch-down is the support the reference
+        plans; the part of xi_td outside it that the reference's own xi_ref_td does not have,
+        out(xi_td) - out(xi_ref_td) with out(x) = x - (x clipped into the sole, step_margin_m inside),
+        is the step: the moved foot's sole then holds the predicted capture point as the reference's
+        held its own (with step_sole False, the step is the predicted error xi_td - xi_ref_td itself). Its first step_deadband_m is dropped, the rest capped at step_max_m, and its
+        part toward the other foot (across the pelvis) at step_inward_max_m; re-planned every control step through the swing and
+        low-passed (step_tau_s); the swing target carries the share s(phase) = 3 p^2 - 2 p^3 of it
+        (none at lift-off, where T is longest and the prediction least sure, all of it at touch-down),
+        so the foot's path bends smoothly toward the new landing point. A late landing (scheduled
+        down, not touching) keeps the last one, whole.
+        """
+        ref, s, k = ctx.ref, ctx.s, ctx.frame
+        land = int(ref.landing_frame[k, self.side])
+        if land < 0:
+            return self.step
+        phase = float(ref.swing_phase[k, self.side])
+        w = np.sqrt(-GRAVITY[2] / max(float(s["com"][2]), 0.2))
+        left_s = min(max(land - k, 0) / ref.fps, self.step_horizon_s)
+        err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
+        xi_ref_td = ref.com[land, :2] + ref.com_vel[land, :2] / w
+        xi_td = xi_ref_td + err * np.exp(w * left_s)
+        if self.step_sole:
+            sole = ref.corner_xy[land, 2 * self.side:2 * self.side + 2].reshape(-1, 2)
+            delta = ((xi_td - clip_to_support(xi_td, sole, self.step_margin_m))
+                     - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.step_margin_m)))
+        else:
+            delta = xi_td - xi_ref_td
+        size = float(np.linalg.norm(delta))
+        # A dead band: the first step_deadband_m of it is the ordinary step-to-step wobble of a tracked walk.
+        kept = min(max(size - self.step_deadband_m, 0.0), self.step_max_m)
+        delta = delta * (kept / size) if size > 1e-12 else np.zeros(2)
+        # Toward the other foot (across the pelvis, the foot's own side the other way) at most step_inward_max_m.
+        axis = ctx.data.xmat[ref.body_ids[HUMANOID_ROOT_BODY]].reshape(3, 3)[:2, 1]  # the pelvis's left
+        norm = float(np.linalg.norm(axis))
+        if norm > 1e-9:
+            inward = axis / norm * (1.0 if self.side == 0 else -1.0)  # the right foot's inward is to the left
+            excess = float(delta @ inward) - self.step_inward_max_m
+            if excess > 0:
+                delta = delta - excess * inward
+        self.step = self.step + self._step_alpha * (delta * (3.0 - 2.0 * phase) * phase * phase - self.step)
+        return self.step
 
     def rows(self, ctx: StepContext) -> list[TaskRows]:
         if ctx.feet_down[self.side]:
+            self.step = np.zeros(2)  # landed: the next swing plans its own
             return []
         m, d, ref, s = ctx.model, ctx.data, ctx.ref, ctx.s
         b = ref.body_ids[self.body]
         self._jac.body(m, d, b)
         target = s[self.body + ".pos"].copy()
         target[:2] += self.placement(ctx)
+        if self.step_max_m > 0:
+            target[:2] += self.capture_step(ctx)
         phase = ref.swing_phase[ctx.frame, self.side]
         if np.isfinite(phase):
             target[2] += self.clearance_m * np.sin(np.pi * phase)
