@@ -21,7 +21,9 @@ import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_ROOT_BODY
+from emosim.contact import convex_hull
 from emosim.errors import SimulationError
+from emosim.sim.balance.complan import halfplanes
 from emosim.sim.balance.config import BalanceConfig
 from emosim.sim.balance.model import box_bottom_corners, is_balance_model
 from emosim.sim.balance.reference import BOX_FOOT, FOOT_BODIES, ControlReference
@@ -93,12 +95,7 @@ class BalanceController:
         self.tasks = [
             OrientationTask(HUMANOID_ROOT_BODY, c.orient_kp, c.orient_kd, c.w_orient, nv),
             OrientationTask("thorax", c.orient_kp, c.orient_kd, c.w_orient, nv),
-            *(SwingFootTask(s, c.swing_kp, c.swing_kd, c.w_swing, nv, c.clearance_m, c.place_lat_pos,
-                            c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel, c.late_depth_m,
-                            c.landing_speed_mps, c.step_max_m, c.step_margin_m, c.step_tau_s,
-                            1.0 / c.control_hz, c.step_deadband_m, c.step_inward_max_m,
-                            c.step_sole, c.step_horizon_s, c.place_int_lat, c.place_int_fwd,
-                            c.drift_max_m) for s in range(2)),
+            *(SwingFootTask(s, c, nv) for s in range(2)),
             *(StanceFootTask(s, c.swing_kp, c.swing_kd, c.w_stance_orient, nv) for s in range(2)),
             LandingTask(c.swing_kp, c.swing_kd, c.w_landing, nv),
             ContactTask(c.contact_kd, c.w_contact),
@@ -340,9 +337,6 @@ class BalanceController:
     def cop_at_edge(self) -> bool:
         """Whether the last solve's centre of pressure lay within hip_edge_m of its support's edge (the
         hull of its contact points; a support of fewer than three points counts as an edge)."""
-        from emosim.contact import convex_hull
-        from emosim.sim.balance.complan import halfplanes
-
         points, forces = self.last.get("points"), self.last.get("forces")
         if points is None or points.shape[0] == 0 or forces[:, 2].sum() <= 0:
             return False

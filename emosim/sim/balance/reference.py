@@ -155,8 +155,8 @@ class ControlReference:
                 self.lin[n][t] = jacp @ self.qvel[t]
                 self.ang[n][t] = jacr @ self.qvel[t]
             rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
-            self.corner_height[t] = data.geom_xpos[geoms, 2][:, None] + np.einsum("gj,gcj->gc", rot[:, 2, :], corners)
-            self.corner_xy[t] = data.geom_xpos[geoms, :2][:, None] + np.einsum("gij,gcj->gci", rot[:, :2, :], corners)
+            world = data.geom_xpos[geoms][:, None] + np.einsum("gij,gcj->gci", rot, corners)  # (4, 4, 3)
+            self.corner_height[t], self.corner_xy[t] = world[..., 2], world[..., :2]
         self.box_low = self.corner_height.min(axis=2)
         for n in ids:  # one hemisphere per body: interpolation never crosses -q
             q = self.quat[n]

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from emosim.constants import HUMANOID_ROOT_BODY
+from emosim.sim.balance.config import BalanceConfig
 from emosim.sim.balance.reference import FOOT_BODIES, ControlReference
 
 __all__ = ["StepContext", "TaskRows", "PostureTask", "OrientationTask", "ComTask", "AngularMomentumTask", "SwingFootTask",
@@ -250,34 +251,26 @@ class SwingFootTask:
     """A foot in the air: its pose toward the reference foot pose, plus foot placement and clearance.
 
     Foot placement (the QP alone cannot move where a foot lands): the target moves with the
-    centre-of-mass error, `lat_pos` / `lat_vel` across the heading and `fwd_pos` / `fwd_vel`
-    along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference), plus `int_lat` /
-    `int_fwd` times the lasting error (StepContext.drift), each part capped at `int_max_m`. Clearance adds
-    `clearance_m` * sin(pi phase) to the target height over the swing.
+    centre-of-mass error, `place_lat_pos` / `place_lat_vel` across the heading and `place_fwd_pos` /
+    `place_fwd_vel` along it (SIMBICON's c_d d + c_v v, with d and v relative to the reference), plus
+    `place_int_lat` / `place_int_fwd` times the lasting error (StepContext.drift), each part capped at
+    `drift_max_m`. Clearance adds `clearance_m` * sin(pi phase) to the target height over the swing.
+    Every setting is read from the BalanceConfig it is given.
     """
 
-    def __init__(self, side: int, kp: float, kd: float, weight: float, nv: int, clearance_m: float,
-                 lat_pos: float, lat_vel: float, fwd_pos: float, fwd_vel: float, late_depth_m: float = 0.0,
-                 landing_speed_mps: float = 0.0, step_max_m: float = 0.0, step_margin_m: float = 0.0,
-                 step_tau_s: float = 0.03, control_dt: float = 0.002, step_deadband_m: float = 0.0,
-                 step_inward_max_m: float = 1.0, step_sole: bool = True, step_horizon_s: float = 1.0,
-                 int_lat: float = 0.0, int_fwd: float = 0.0, int_max_m: float = 0.05):
+    def __init__(self, side: int, config: BalanceConfig, nv: int):
+        c = self.config = config
         self.side, self.body = side, FOOT_BODIES[side]
-        self.int_gains, self.int_max_m = (int_lat, int_fwd), int_max_m
-        self.late_depth_m, self.landing_speed_mps = late_depth_m, landing_speed_mps
-        self.step_max_m, self.step_margin_m, self.step_deadband_m = step_max_m, step_margin_m, step_deadband_m
-        self.step_inward_max_m, self.step_sole, self.step_horizon_s = step_inward_max_m, step_sole, step_horizon_s
-        self._step_alpha = min(1.0, control_dt / max(step_tau_s, 1e-9))
+        self.kp, self.kd, self.weight = c.swing_kp, c.swing_kd, c.w_swing
+        self._step_alpha = min(1.0, (1.0 / c.control_hz) / max(c.step_tau_s, 1e-9))
         self.step = np.zeros(2)  # the capture-point step adjustment applied now (low-passed), m
-        self.kp, self.kd, self.weight = kp, kd, weight
-        self.clearance_m = clearance_m
-        self.gains = (lat_pos, lat_vel, fwd_pos, fwd_vel)
         self.name = f"{self.body}_swing"
         self._jac = _BodyJacobians(nv)
 
     def placement(self, ctx: StepContext) -> np.ndarray:
         """(2,) horizontal offset of the swing target from the reference foot position, m."""
-        lat_pos, lat_vel, fwd_pos, fwd_vel = self.gains
+        c = self.config
+        lat_pos, lat_vel, fwd_pos, fwd_vel = c.place_lat_pos, c.place_lat_vel, c.place_fwd_pos, c.place_fwd_vel
         s = ctx.s
         heading = ctx.data.xmat[ctx.ref.body_ids[HUMANOID_ROOT_BODY]].reshape(3, 3)[:2, 0]
         norm = np.linalg.norm(heading)
@@ -286,10 +279,10 @@ class SwingFootTask:
         e = ctx.com[:2] - s["com"][:2]
         v = ctx.com_vel[:2] - s["com_vel"][:2]
         offset = fwd * (fwd_pos * (fwd @ e) + fwd_vel * (fwd @ v)) + lat * (lat_pos * (lat @ e) + lat_vel * (lat @ v))
-        int_lat, int_fwd = self.int_gains
+        int_lat, int_fwd = c.place_int_lat, c.place_int_fwd
         if int_lat > 0 or int_fwd > 0:
             # Integral placement: a drift that lasts is stepped against (each part capped).
-            cap = self.int_max_m
+            cap = c.drift_max_m
             offset = offset + (fwd * np.clip(int_fwd * (fwd @ ctx.drift), -cap, cap)
                                + lat * np.clip(int_lat * (lat @ ctx.drift), -cap, cap))
         return offset
@@ -318,26 +311,26 @@ class SwingFootTask:
             return self.step
         phase = float(ref.swing_phase[k, self.side])
         w = np.sqrt(-GRAVITY[2] / max(float(s["com"][2]), 0.2))
-        left_s = min(max(land - k, 0) / ref.fps, self.step_horizon_s)
+        left_s = min(max(land - k, 0) / ref.fps, self.config.step_horizon_s)
         err = ctx.com[:2] + ctx.com_vel[:2] / w - (s["com"][:2] + s["com_vel"][:2] / w)
         xi_ref_td = ref.com[land, :2] + ref.com_vel[land, :2] / w
         xi_td = xi_ref_td + err * np.exp(w * left_s)
-        if self.step_sole:
+        if self.config.step_sole:
             sole = ref.corner_xy[land, 2 * self.side:2 * self.side + 2].reshape(-1, 2)
-            delta = ((xi_td - clip_to_support(xi_td, sole, self.step_margin_m))
-                     - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.step_margin_m)))
+            delta = ((xi_td - clip_to_support(xi_td, sole, self.config.step_margin_m))
+                     - (xi_ref_td - clip_to_support(xi_ref_td, sole, self.config.step_margin_m)))
         else:
             delta = xi_td - xi_ref_td
         size = float(np.linalg.norm(delta))
         # A dead band: the first step_deadband_m of it is the ordinary step-to-step wobble of a tracked walk.
-        kept = min(max(size - self.step_deadband_m, 0.0), self.step_max_m)
+        kept = min(max(size - self.config.step_deadband_m, 0.0), self.config.step_max_m)
         delta = delta * (kept / size) if size > 1e-12 else np.zeros(2)
         # Toward the other foot (across the pelvis, the foot's own side the other way) at most step_inward_max_m.
         axis = ctx.data.xmat[ref.body_ids[HUMANOID_ROOT_BODY]].reshape(3, 3)[:2, 1]  # the pelvis's left
         norm = float(np.linalg.norm(axis))
         if norm > 1e-9:
             inward = axis / norm * (1.0 if self.side == 0 else -1.0)  # the right foot's inward is to the left
-            excess = float(delta @ inward) - self.step_inward_max_m
+            excess = float(delta @ inward) - self.config.step_inward_max_m
             if excess > 0:
                 delta = delta - excess * inward
         self.step = self.step + self._step_alpha * (delta * (3.0 - 2.0 * phase) * phase * phase - self.step)
@@ -352,23 +345,23 @@ class SwingFootTask:
         self._jac.body(m, d, b)
         target = s[self.body + ".pos"].copy()
         target[:2] += self.placement(ctx)
-        if self.step_max_m > 0:
+        if self.config.step_max_m > 0:
             target[:2] += self.capture_step(ctx)
         phase = ref.swing_phase[ctx.frame, self.side]
         if np.isfinite(phase):
-            target[2] += self.clearance_m * np.sin(np.pi * phase)
-        elif self.late_depth_m > 0:
+            target[2] += self.config.clearance_m * np.sin(np.pi * phase)
+        elif self.config.late_depth_m > 0:
             # Scheduled down but not touching: a PD target on the floor is approached ever more
             # slowly (its last few mm take ~0.2 s at these gains); one below it is reached.
-            target[2] -= self.late_depth_m
+            target[2] -= self.config.late_depth_m
         qd = d.qvel
         lin = (s[self.body + ".lin_acc"] + self.kp * (target - d.xpos[b])
                + self.kd * (s[self.body + ".lin"] - self._jac.jacp @ qd))
-        if not np.isfinite(phase) and self.landing_speed_mps > 0:
+        if not np.isfinite(phase) and self.config.landing_speed_mps > 0:
             # Scheduled down but not touching: a height target on the floor is approached ever more
             # slowly, so the foot comes down at least as fast as a velocity servo at landing_speed_mps
             # asks (the lower of the two accelerations) until it touches.
-            lin[2] = min(lin[2], self.kd * (-self.landing_speed_mps - float(self._jac.jacp[2] @ qd)))
+            lin[2] = min(lin[2], self.kd * (-self.config.landing_speed_mps - float(self._jac.jacp[2] @ qd)))
         err = _rotation_error(s[self.body + ".quat"], d.xquat[b], d.xmat[b].reshape(3, 3))
         ang = (s[self.body + ".ang_acc"] + self.kp * err
                + self.kd * (s[self.body + ".ang"] - self._jac.jacr @ qd))
