@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 from pathlib import Path
@@ -34,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "servos only; assist: pd plus a measured pelvis wrench; kinematic: playback")
     p.add_argument("--out", type=Path, default=None, help="write the rollout arrays to this .npz")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    _search_arg(p)
     p.set_defaults(func=_track)
 
     p = sub.add_parser("evaluate", help="physical plausibility report of one or more motions, side by side")
@@ -44,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-self-collision", action="store_true", help="skip the self-collision probe")
     p.add_argument("--out", type=Path, default=None, help="also write REPORT.json and REPORT.md here (a folder)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a markdown table")
+    _search_arg(p)
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("render", help="render a motion to .mp4 or .gif, headless (EGL)")
@@ -56,7 +59,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ghost", choices=("beside", "over", "none"), default="beside",
                    help="draw the 26-point skeleton beside or over the humanoid")
     p.add_argument("--caption", default=None, help="caption text (default: emotion, PB and mode)")
+    _search_arg(p)
     p.set_defaults(func=_render)
+
+
+def _search_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--search", action="store_true",
+                   help="balance only: at each failure rewind and search corrections of the controller's targets "
+                        "(emosim.sim.search; slower, offline)")
+
+
+def _track_config(args: argparse.Namespace, mode: str, **changes):
+    """The TrackConfig of a command: `mode`, plus the search when --search was given."""
+    from emosim.errors import ConfigError
+    from emosim.sim import TrackConfig
+    from emosim.sim.search import SearchConfig
+
+    if args.search and mode != "balance":
+        raise ConfigError(f"--search: corrections are searched over the balance controller; --mode is {mode!r}")
+    return TrackConfig(mode=mode, search=SearchConfig() if args.search else None, **changes)
 
 
 def _caption(reference, clip, mode: str) -> str:
@@ -75,10 +96,10 @@ def _caption(reference, clip, mode: str) -> str:
 def _track(args: argparse.Namespace) -> int:
     from emosim.evaluate import rollout_summary
     from emosim.evaluate.report import clock_summary
-    from emosim.sim import TrackConfig, track
+    from emosim.sim import track
 
     reference, _ = load_reference(args.motion)
-    roll = track(reference, TrackConfig(mode=args.mode))
+    roll = track(reference, _track_config(args, args.mode))
     if args.out is not None:
         roll.save(args.out)
     summary = {"motion": str(args.motion), **rollout_summary(roll, reference.n_frames), **clock_summary(roll),
@@ -99,7 +120,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     bad = [m for m in modes if m not in PHYSICS_MODES]
     if bad:
         raise ConfigError(f"--modes {args.modes!r}: unknown {', '.join(bad)}; expected a comma list of {', '.join(PHYSICS_MODES)}")
+    if args.search and "balance" not in modes:
+        raise ConfigError(f"--search: corrections are searched over the balance controller; --modes is {args.modes!r}")
     config = ReportConfig(modes=modes, self_collision=not args.no_self_collision, feasibility=not args.no_feasibility)
+    if args.search:
+        config = dataclasses.replace(config, track=_track_config(args, "balance"))
     reports = []
     for path in progress(args.motions, desc="evaluating", unit="motion"):
         reference, _ = load_reference(path)
@@ -115,14 +140,14 @@ def _render(args: argparse.Namespace) -> int:
 
     width, height = parse_size(args.size)
     select_gl_backend()  # before mujoco is imported: EGL, else OSMesa with a message
-    from emosim.sim import TrackConfig, model_and_spec, track
+    from emosim.sim import model_and_spec, track
 
     reference, clip = load_reference(args.motion)
     model, spec = model_and_spec(reference)
     if args.mode == "kinematic":
         qpos = reference.qpos
     else:
-        roll = track(reference, TrackConfig(mode=args.mode, stop_on_fall=False), model=model, spec=spec)
+        roll = track(reference, _track_config(args, args.mode, stop_on_fall=False), model=model, spec=spec)
         qpos = roll.qpos
     n = qpos.shape[0]
     skeleton = None if args.ghost == "none" else reference.target_positions_m[:n]

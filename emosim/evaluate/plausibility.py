@@ -99,6 +99,9 @@ class PhysicsSummary:
     qp_failures: int
     realtime_factor: float
     wall_time_s: float
+    search_candidates: int = 0
+    search_repairs: int = 0
+    search_sim_s: float = 0.0
     accel_error_mps2_mean: float
     normalised_jerk: float
     foot_skate_cm_s_mean: float

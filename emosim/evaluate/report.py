@@ -83,7 +83,9 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
     Keys: mode, frames (of the reference), frames_simulated, stop_reason, completed, fell,
     time_to_fall_s (None if it did not fall), mpjpe_mm, mpjpe_root_relative_mm (means over
     frames and keypoints), external_force_bw_mean / _max (assist's pelvis wrench and any push;
-    0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s.
+    0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s (the search's
+    time included), and search_candidates, search_repairs, search_sim_s (TrackConfig.search:
+    candidate corrections simulated, failures got past, candidates' simulated seconds; 0 without).
     """
     sim, ref = roll.keypoints_world_m, roll.keypoints_ref_world_m
     external = roll.external_force_bw()
@@ -102,6 +104,9 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
         "qp_failures": int(roll.qp_failures),
         "realtime_factor": float(roll.realtime_factor),
         "wall_time_s": float(roll.wall_time_s),
+        "search_candidates": int(roll.search_candidates),
+        "search_repairs": int(roll.search_repairs),
+        "search_sim_s": float(roll.search_sim_s),
     }
 
 
@@ -192,7 +197,7 @@ def report_arrays(
     physics = []
     for mode in config.modes:
         roll = track_arrays(model, qpos_ref, fps, qvel_ref=qvel_ref, spec=spec, contacts=contacts,
-                            config=config.track.replace(mode=mode))
+                            config=config.track.replace(mode=mode, search=config.track.search if mode == "balance" else None))
         section = rollout_summary(roll, qpos_ref.shape[0])
         if not roll.fell:
             section["time_to_fall_s"] = None

@@ -11,6 +11,7 @@ import numpy as np
 from emosim.config_check import check_choices, check_range
 from emosim.errors import ConfigError
 from emosim.sim.balance.config import BalanceConfig
+from emosim.sim.search import SearchConfig
 
 __all__ = ["MODES", "PHYSICS_MODES", "Mode", "Push", "TrackConfig"]
 
@@ -71,6 +72,8 @@ class TrackConfig:
         assist_damping_ratio: damping ratio of that PD.
         balance: the balance controller's settings (mode "balance").
         push: an optional external push (perturbation tests), in any physics mode.
+        search: mode "balance" only: rewind before each failure and search corrections of the
+            controller's targets (emosim.sim.search.SearchConfig); None: the controller alone.
         initial_state: "reference" (reference state initialisation: pose and velocity of frame 0).
     """
 
@@ -84,6 +87,7 @@ class TrackConfig:
     assist_damping_ratio: float = 1.0
     balance: BalanceConfig = BalanceConfig()
     push: Push | None = None
+    search: SearchConfig | None = None
     initial_state: Literal["reference"] = "reference"
 
     def __post_init__(self) -> None:
@@ -98,6 +102,11 @@ class TrackConfig:
             raise ConfigError(f"balance: expected a BalanceConfig, got {type(self.balance).__name__}")
         if self.push is not None and not isinstance(self.push, Push):
             raise ConfigError(f"push: expected a Push or None, got {type(self.push).__name__}")
+        if self.search is not None:
+            if not isinstance(self.search, SearchConfig):
+                raise ConfigError(f"search: expected a SearchConfig or None, got {type(self.search).__name__}")
+            if self.mode != "balance":
+                raise ConfigError(f"search: corrections are searched over the balance controller; mode is {self.mode!r}")
 
     def replace(self, **changes) -> "TrackConfig":
         """A copy with some fields changed."""

@@ -93,6 +93,9 @@ class Rollout:
     tracking_window_s: float = 1.0
     sim_time_s: np.ndarray | None = None
     keypoints_ref_sim_time_m: np.ndarray | None = None
+    search_candidates: int = 0
+    search_repairs: int = 0
+    search_sim_s: float = 0.0
 
     @property
     def n_frames(self) -> int:
@@ -160,11 +163,17 @@ class Rollout:
         kinds = {str: "str", float: "float", int: "int", bool: "bool"}
         names = [f.name for f in dataclasses.fields(cls)]
         optional = ("sim_time_s", "keypoints_ref_sim_time_m")  # absent from older files; NaN: None
-        fields = {n: kinds[scalars[n]] if n in scalars else "float" for n in names}
-        values = read_npz(path, "rollout", fields, required=tuple(n for n in names if n not in optional))
+        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float}  # absent from older files: 0
+        fields = {n: kinds[scalars.get(n, counts.get(n, float))] for n in names}
+        values = read_npz(path, "rollout", fields, required=tuple(n for n in names if n not in optional and n not in counts))
         for n in optional:
             if n in values and values[n].ndim == 0:
                 values[n] = None
+        for n, kind in counts.items():
+            if n in values:
+                if values[n].ndim != 0:
+                    raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")
+                values[n] = kind(values[n])
         for n, kind in scalars.items():
             if values[n].ndim != 0:
                 raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")

@@ -396,7 +396,14 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
     else:
         physics = _PHYSICS[config.mode](sim_model, qpos_ref, qvel_ref, fps, config, contacts)
         physics.initial_state()
-        outcome = physics.run(record)
+        if config.search is not None:  # TrackConfig allows it with mode "balance" only
+            from emosim.sim.search import CorrectionSearch
+
+            physics.search = CorrectionSearch(physics, config.search, reference_keypoints(sim_model, qpos_ref),
+                                              _BAD_WARNINGS)
+            outcome = physics.search.run(record)
+        else:
+            outcome = physics.run(record)
     return _rollout(sim_model, qpos_ref, fps, config, record, outcome, physics, time.perf_counter() - start_wall)
 
 
@@ -458,6 +465,7 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         if lost is not None:
             reason = f"lost tracking at {lost:.2f} s"
     mass = float(sim_model.body_subtreemass[0])
+    search = getattr(physics, "search", None)  # the CorrectionSearch that ran it (TrackConfig.search), if any
     sim_time = kp_sim_time = None
     if physics is not None and physics.clock(0) is not None:
         # A warped reference clock: frame k is the reference at k / fps, reached at simulation time
@@ -493,6 +501,9 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         tracking_window_s=config.tracking_window_s,
         sim_time_s=sim_time,
         keypoints_ref_sim_time_m=kp_sim_time,
+        search_candidates=search.candidates if search is not None else 0,
+        search_repairs=search.repairs if search is not None else 0,
+        search_sim_s=search.candidate_steps * sim_model.opt.timestep if search is not None else 0.0,
     )
 
 

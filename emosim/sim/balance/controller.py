@@ -111,6 +111,10 @@ class BalanceController:
         self.solve_seconds = 0.0
         self._warm: tuple[int, np.ndarray] | None = None
         self._com_offset = np.zeros(2)
+        #: (2,) world offsets an outside planner (emosim.sim.search) adds to the centre-of-mass
+        #: target and to the swing foot's landing target; zeros: the controller alone.
+        self.com_bias = np.zeros(2)
+        self.place_bias = np.zeros(2)
         self.drift = np.zeros(2)  # the lasting centre-of-mass error (BalanceConfig.drift_tau_s)
         self._control_dt = 1.0 / config.control_hz
         self._clock: tuple[float, float] | None = None  # (simulation time, reference time) of the last step
@@ -271,7 +275,7 @@ class BalanceController:
             a = min(1.0, self._control_dt / max(self.config.com_follow_tau_s, 1e-9))
             self._com_offset += a * (self.config.com_follows_feet * offset - self._com_offset)
         sample["com"] = sample["com"].copy()
-        sample["com"][:2] += self._com_offset
+        sample["com"][:2] += self._com_offset + self.com_bias
         com = data.subtree_com[self.root].copy()
         c = self.config
         if c.place_int_lat > 0 or c.place_int_fwd > 0 or c.com_int > 0:
@@ -285,7 +289,8 @@ class BalanceController:
                     shift *= c.drift_max_m / size
                 sample["com"][:2] -= shift
         return StepContext(m, data, ref, frame, sample, feet > 0, feet, points, bodies, landing, landing_bodies,
-                           jc, jc_dot_qd, basis, com, self._comp @ data.qvel, angmom, self.drift.copy())
+                           jc, jc_dot_qd, basis, com, self._comp @ data.qvel, angmom, self.drift.copy(),
+                           self.place_bias.copy())
 
     # ------------------------------------------------------------------ QP
     def compute(self, data: mujoco.MjData, t: float) -> np.ndarray:

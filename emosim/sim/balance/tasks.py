@@ -45,6 +45,8 @@ class StepContext:
             unless the angular-momentum task is on: computing it costs a pass over the bodies).
         drift: (2,) the lasting horizontal centre-of-mass error, world, m (BalanceConfig.drift_tau_s;
             zeros unless an integral option is on).
+        place_bias: (2,) a world offset of the swing foot's landing target set from outside the
+            controller (BalanceController.place_bias: the search of emosim.sim.search), m.
     """
 
     model: mujoco.MjModel
@@ -65,6 +67,7 @@ class StepContext:
     com_vel: np.ndarray
     angmom: np.ndarray
     drift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    place_bias: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
 
 
 
@@ -344,7 +347,7 @@ class SwingFootTask:
         b = ref.body_ids[self.body]
         self._jac.body(m, d, b)
         target = s[self.body + ".pos"].copy()
-        target[:2] += self.placement(ctx)
+        target[:2] += self.placement(ctx) + ctx.place_bias
         if self.config.step_max_m > 0:
             target[:2] += self.capture_step(ctx)
         phase = ref.swing_phase[ctx.frame, self.side]

@@ -1,0 +1,333 @@
+"""Sampled corrections over the balance controller: rewind before a failure, try perturbed targets.
+
+The balance controller is feedback: when a walk drifts over a long single support, nothing it
+does at the moment of the fall can bring the body back, and where the next foot lands was
+decided a step earlier. This wraps it in a search in the manner of sampling-based motion
+reconstruction (SAMCON, Liu et al. 2010), much reduced: the rollout runs the controller alone
+until the outcome rule (fell, or lost tracking over a window) fails at frame k; it then rewinds
+to a checkpoint `backtracks_s` before k and tries `samples` random corrections of the
+controller's targets over that stretch (a horizontal offset of the centre-of-mass target and one
+of the swing foot's landing point, piecewise linear between knots `segment_s` apart), each
+simulated in full physics until `lookahead_s` after k. The candidate that gets there without
+failing and tracks best is kept, the rollout goes on from it with the controller alone, and the
+same happens at the next failure. If no candidate at any backtrack gets there, the rollout ends in
+the failure the controller alone had.
+
+Nothing is added to the physics: the corrections only move targets the controller tracks with
+the humanoid's own torques, so the outcome and the errors are judged as for any rollout
+(`completed` by the same rule, errors against the unmodified reference). The search's cost is
+counted: Rollout.search_candidates, search_sim_s (simulated seconds of candidates), and its wall
+time is in the rollout's realtime factor. The same seed gives the same rollout.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import os
+
+import mujoco
+import numpy as np
+
+from emosim.config_check import check_range
+from emosim.errors import ConfigError
+from emosim.sim.rollout import per_frame_error_mm
+
+__all__ = ["CorrectionSearch", "SearchConfig"]
+
+_DEBUG = bool(os.environ.get("EMOSIM_SEARCH_DEBUG"))
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Settings of the sampled-correction search over the balance controller (TrackConfig.search).
+
+    Attributes:
+        samples: candidates tried at each backtrack.
+        backtracks_s: how far before a failure each round of candidates starts, tried in order.
+        lookahead_s: a candidate must run this long past the failure's frame without failing.
+        segment_s: spacing of the correction knots (and of the checkpoints), s.
+        com_sigma_m: standard deviation of each knot's centre-of-mass target offset (x, y), m.
+        place_sigma_m: standard deviation of each knot's landing-point offset (x, y), m.
+        trigger_mm: the search also starts where the root-relative error over the tracking
+            window passes this (mm), before the outcome rule's own threshold; None: only there.
+        trigger_com_m: ... or where the centre of mass is this far (horizontally, m) from the
+            reference's; None: off.
+        sigma_growth: the standard deviations grow by this fraction at each further backtrack.
+        partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
+            furthest (if at least one knot past it) and search again from where it failed.
+        budget_s: at most this much simulated time (s) of candidates per rollout; then the
+            rollout ends at its next failure.
+        seed: the random stream of the corrections.
+    """
+
+    samples: int = 12
+    backtracks_s: tuple[float, ...] = (0.6, 1.0, 1.6, 2.4)
+    lookahead_s: float = 0.8
+    segment_s: float = 0.2
+    com_sigma_m: float = 0.05
+    place_sigma_m: float = 0.08
+    trigger_mm: float | None = 60.0
+    trigger_com_m: float | None = 0.15
+    sigma_growth: float = 0.5
+    partial: bool = True
+    budget_s: float = 240.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.samples, int) and self.samples >= 1):
+            raise ConfigError(f"SearchConfig.samples {self.samples!r}: expected an integer >= 1")
+        backs = tuple(float(b) for b in self.backtracks_s)
+        if not backs or not all(np.isfinite(b) and b > 0 for b in backs):
+            raise ConfigError(f"SearchConfig.backtracks_s {self.backtracks_s!r}: expected one or more positive seconds")
+        object.__setattr__(self, "backtracks_s", backs)
+        check_range("lookahead_s", self.lookahead_s, ge=0)
+        check_range("segment_s", self.segment_s, gt=0)
+        check_range("com_sigma_m", self.com_sigma_m, ge=0)
+        check_range("place_sigma_m", self.place_sigma_m, ge=0)
+        check_range("budget_s", self.budget_s, ge=0)
+        check_range("sigma_growth", self.sigma_growth, ge=0)
+        if self.trigger_mm is not None:
+            check_range("trigger_mm", self.trigger_mm, gt=0)
+        if self.trigger_com_m is not None:
+            check_range("trigger_com_m", self.trigger_com_m, gt=0)
+
+
+class _Checkpoint:
+    """The whole simulation at one recorded frame: physics, controller, step count, recorded rows."""
+
+    def __init__(self, owner, frame: int):
+        self.frame, self.steps = frame, owner.steps
+        self.data = copy.copy(owner.data)
+        self.controller = owner.copy_controller(owner.controller)
+        self.rows = {k: list(v) for k, v in owner.record.rows.items()}
+
+    def restore(self, owner) -> None:
+        mujoco.mj_copyData(owner.data, owner.model, self.data)
+        owner.physics.controller = owner.copy_controller(self.controller)
+        owner.steps, owner.k = self.steps, self.frame + 1
+        for key, rows in self.rows.items():
+            owner.record.rows[key][:] = rows
+
+
+class CorrectionSearch:
+    """Runs a balance rollout (the tracker's balance physics) with the search of SearchConfig.
+
+    Args:
+        physics: the tracker's balance runner, in its initial state: its data, model, controller,
+            fall rule and stepping are used (and its controller replaced at each rewind).
+        config: the search's settings.
+        keypoints_ref: (T, 26, 3) the reference's keypoint sites, for the tracking rule and the cost.
+        bad_warnings: MuJoCo warnings that mean the simulation diverged.
+
+    Attributes:
+        candidates, repairs, candidate_steps: what the search simulated (Rollout.search_*).
+    """
+
+    def __init__(self, physics, config: SearchConfig, keypoints_ref: np.ndarray, bad_warnings):
+        if physics.controller.warped:
+            raise ConfigError("TrackConfig.search: the search needs the reference clock unwarped "
+                              "(BalanceConfig.phase_gain 0, phase_wait_landing False)")
+        self.physics, self.search, self.kp_ref, self.bad_warnings = physics, config, keypoints_ref, bad_warnings
+        self.rng = np.random.default_rng(config.seed)
+        self.seg_frames = max(1, int(round(config.segment_s * physics.fps)))
+        self.knots: dict[int, np.ndarray] = {}  # knot index -> (4,) com (x, y), landing (x, y) offsets
+        self.candidates = 0
+        self.repairs = 0
+        self.candidate_steps = 0
+
+    def __getattr__(self, name):
+        # The physics' own state and settings (data, model, dt, fps, reference, fall rule ...), read-only here.
+        if name == "physics":
+            raise AttributeError(name)
+        return getattr(self.physics, name)
+
+    def copy_controller(self, controller):
+        memo = {id(self.model): self.model, id(self.reference): self.reference, id(controller.config): controller.config}
+        return copy.deepcopy(controller, memo)
+
+    # -------------------------------------------------------------- corrections
+    def bias_at(self, steps: int) -> np.ndarray:
+        """(4,) the correction at physics step `steps`: linear between the knots around it."""
+        seg = steps * self.dt * self.fps / self.seg_frames
+        i = int(np.floor(seg))
+        a = seg - i
+        zero = np.zeros(4)
+        return (1.0 - a) * self.knots.get(i, zero) + a * self.knots.get(i + 1, zero)
+
+    def step(self, s: int) -> None:
+        bias = self.bias_at(s)
+        self.controller.com_bias[:] = bias[:2]
+        self.controller.place_bias[:] = bias[2:]
+        self.physics.step(s)
+
+    # -------------------------------------------------------------- stepping
+    def failed(self, k: int) -> str | None:
+        """Why frame k (just recorded) fails the outcome rule, or None (tracking only while self.check_tracking)."""
+        cfg, d = self.config, self.data
+        if any(d.warning[w].number > 0 for w in self.bad_warnings) or not np.isfinite(d.qpos).all():
+            return "diverged"
+        if not self.check_fall:
+            return None
+        low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
+        tilted = d.xmat[self.tilt_body].reshape(3, 3)[:, 2] @ self.ref_up[k] < self.cos_limit
+        if low or tilted:
+            return "fell"
+        if not self.check_tracking:
+            return None
+        triggers = self.triggers
+        n = max(1, int(round(cfg.tracking_window_s * self.fps)))
+        if k + 1 >= n:
+            kp = np.array(self.record.rows["kp"][k + 1 - n:k + 1])
+            err = per_frame_error_mm(kp, self.kp_ref[k + 1 - n:k + 1], root_relative=True).mean()
+            if err > cfg.tracking_threshold_mm:
+                return "lost tracking"
+            if triggers and self.search.trigger_mm is not None and err > self.search.trigger_mm:
+                return "tracking error"
+        if triggers and self.search.trigger_com_m is not None:
+            ref_com = self.reference.com[self.reference.frame(k / self.fps)]
+            if np.linalg.norm(self.data.subtree_com[self.pelvis, :2] - ref_com[:2]) > self.search.trigger_com_m:
+                return "drift"
+        return None
+
+    def advance(self, stop: int, checkpoints: dict | None) -> int | None:
+        """Step until frame `stop` (exclusive) is recorded or the rule fails; the failing frame or None.
+
+        Saves a checkpoint at every knot frame into `checkpoints` (when given).
+        """
+        T = self.qpos_ref.shape[0]
+        while self.k < min(stop, T):
+            s = self.steps
+            push = self.push_now(s)
+            self.before_step(s)
+            self.step(s)
+            self.steps += 1
+            if self.steps >= self.record_at[self.k - 1]:
+                k = self.k
+                self.record(self.data, self.wrench(), push)
+                self.k += 1
+                if self.failed(k) is not None:
+                    return k
+                if checkpoints is not None and k % self.seg_frames == 0:
+                    checkpoints[k] = _Checkpoint(self, k)
+        return None
+
+    def tracking_cost(self, start: int) -> float:
+        """A candidate's cost (mm): mean root-relative plus half the mean global keypoint error of
+        frames start.. recorded now, plus the centre of mass's horizontal distance from the
+        reference's at the last of them (where the rollout goes on from)."""
+        kp = np.array(self.record.rows["kp"][start:])
+        ref = self.kp_ref[start:start + kp.shape[0]]
+        ref_com = self.reference.com[self.reference.frame((self.k - 1) / self.fps)]
+        com_mm = 1000.0 * float(np.linalg.norm(self.data.subtree_com[self.pelvis, :2] - ref_com[:2]))
+        return float(per_frame_error_mm(kp, ref, True).mean() + 0.5 * per_frame_error_mm(kp, ref).mean()) + com_mm
+
+    def repair(self, fail: int, checkpoints: dict) -> int | None:
+        """Search corrections before failing frame `fail`.
+
+        Returns None when a candidate ran `lookahead_s` past it (the state is then at that
+        candidate's end), the later frame where the candidate that got furthest failed (the
+        state is there: a partial repair, searched again from there), or `fail` itself when
+        no candidate got past it or the budget ran out (the state is then undefined).
+        """
+        sc, T = self.search, self.qpos_ref.shape[0]
+        end = min(T, fail + int(round(sc.lookahead_s * self.fps)) + 1)
+        budget = int(sc.budget_s / self.dt)
+        tried = set()
+        furthest: tuple[int, int, dict] | None = None  # (failing frame, start, knots)
+        for level, back in enumerate(sc.backtracks_s):
+            start = max(0, (fail - int(round(back * self.fps))) // self.seg_frames * self.seg_frames)
+            start = max((f for f in checkpoints if f <= start), default=0)
+            if start in tried:
+                continue
+            tried.add(start)
+            first, last = start // self.seg_frames + 1, -(-fail // self.seg_frames)
+            sigma = np.array([sc.com_sigma_m] * 2 + [sc.place_sigma_m] * 2) * (1.0 + sc.sigma_growth * level)
+            best: tuple[float, dict] | None = None
+            for _ in range(sc.samples):
+                if self.candidate_steps >= budget:
+                    return fail
+                knots = {i: self.rng.normal(0.0, 1.0, 4) * sigma for i in range(first, last + 1)}
+                self.start_candidate(checkpoints[start], knots)
+                self.triggers = False  # a candidate is held to the outcome rule only
+                failed = self.advance(end, None)
+                self.triggers = True
+                self.candidates += 1
+                self.candidate_steps += self.steps - checkpoints[start].steps
+                if failed is None:
+                    cost = self.tracking_cost(start)
+                    if best is None or cost < best[0]:
+                        best = (cost, knots)
+                elif failed > fail and (furthest is None or failed > furthest[0]):
+                    furthest = (failed, start, knots)
+            if _DEBUG:
+                print(f"search: fail {fail} back {back} start {start} end {end} survivors "
+                      f"{'none' if best is None else round(best[0], 1)} furthest "
+                      f"{None if furthest is None else furthest[0]} candidates {self.candidates}", flush=True)
+            if best is not None:
+                self.replay(checkpoints, start, best[1], end)
+                self.repairs += 1
+                return None
+        if sc.partial and furthest is not None and furthest[0] >= fail + self.seg_frames:
+            failed, start, knots = furthest
+            return self.replay(checkpoints, start, knots, end)
+        return fail
+
+    def replay(self, checkpoints: dict, start: int, knots: dict, end: int) -> int | None:
+        """Run a kept candidate again from its checkpoint (deterministic), saving checkpoints; its failing frame or None."""
+        for f in [f for f in checkpoints if f > start]:
+            del checkpoints[f]
+        self.start_candidate(checkpoints[start], knots)
+        self.triggers = False
+        failed = self.advance(end, checkpoints)
+        self.triggers = True
+        return failed
+
+    def start_candidate(self, checkpoint: _Checkpoint, knots: dict) -> None:
+        checkpoint.restore(self)
+        first = min(knots)
+        self.knots = {i: v for i, v in self.knots.items() if i < first}
+        self.knots.update(knots)
+
+    def begin(self, record) -> dict:
+        """Record frame 0 into `record` and get ready to step; the checkpoints, frame 0's among them."""
+        T, cfg = self.qpos_ref.shape[0], self.config
+        self.record = record
+        self.record_at = np.round(np.arange(1, T) / self.fps / self.dt).astype(int)
+        self.cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
+        record(self.data, self.wrench())
+        self.k, self.steps = 1, 0
+        self.check_fall = self.check_tracking = self.triggers = True
+        return {0: _Checkpoint(self, 0)}
+
+    def run(self, record) -> tuple[int, bool, float | None, str]:
+        """Steps to the end (or a final failure) with the search; steps done, fell, time to fall, stop reason (as _Physics.run)."""
+        T, fps, cfg = self.qpos_ref.shape[0], self.fps, self.config
+        checkpoints = self.begin(record)
+        fail = self.advance(T, checkpoints)
+        while fail is not None:
+            at_failure, knots = _Checkpoint(self, fail), dict(self.knots)
+            later = self.repair(fail, checkpoints)
+            if later is None:
+                fail = self.advance(T, checkpoints)
+                continue
+            if later > fail:  # the furthest candidate got further: search again from where it failed
+                fail = later
+                continue
+            # No candidate got past it: the rollout is the controller's own from here.
+            at_failure.restore(self)
+            self.knots = knots
+            self.check_tracking = False  # lost tracking is judged on the whole rollout (tracker._rollout)
+            if self.failed(fail) != "fell":  # a tracking error or a drift: run on to the end or a fall
+                fail = self.advance(T, None)
+            break
+        self.check_tracking = False
+        fell = fail is not None and self.failed(fail) == "fell"
+        diverged = fail is not None and not fell
+        if fell and not cfg.stop_on_fall:
+            self.check_fall = False
+            self.advance(T, None)
+        if diverged:
+            return self.steps, False, None, f"diverged at {fail / fps:.3f} s: non-finite or bad state"
+        return self.steps, fell, fail / fps if fell else None, "fell" if fell else "completed"
+
