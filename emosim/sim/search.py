@@ -101,6 +101,7 @@ class _Checkpoint:
         self.data = copy.copy(owner.data)
         self.controller = owner.copy_controller(owner.controller)
         self.rows = {k: list(v) for k, v in owner.record.rows.items()}
+        self.knots = dict(owner.knots)  # the corrections that led here (the one at this frame acts after it too)
 
     def restore(self, owner) -> None:
         mujoco.mj_copyData(owner.data, owner.model, self.data)
@@ -108,6 +109,7 @@ class _Checkpoint:
         owner.steps, owner.k = self.steps, self.frame + 1
         for key, rows in self.rows.items():
             owner.record.rows[key][:] = rows
+        owner.knots = dict(self.knots)
 
 
 class CorrectionSearch:
@@ -286,7 +288,7 @@ class CorrectionSearch:
     def start_candidate(self, checkpoint: _Checkpoint, knots: dict) -> None:
         checkpoint.restore(self)
         first = min(knots)
-        self.knots = {i: v for i, v in self.knots.items() if i < first}
+        self.knots = {i: v for i, v in checkpoint.knots.items() if i < first}
         self.knots.update(knots)
 
     def begin(self, record) -> dict:
@@ -306,7 +308,7 @@ class CorrectionSearch:
         checkpoints = self.begin(record)
         fail = self.advance(T, checkpoints)
         while fail is not None:
-            at_failure, knots = _Checkpoint(self, fail), dict(self.knots)
+            at_failure = _Checkpoint(self, fail)
             later = self.repair(fail, checkpoints)
             if later is None:
                 fail = self.advance(T, checkpoints)
@@ -316,7 +318,6 @@ class CorrectionSearch:
                 continue
             # No candidate got past it: the rollout is the controller's own from here.
             at_failure.restore(self)
-            self.knots = knots
             self.check_tracking = False  # lost tracking is judged on the whole rollout (tracker._rollout)
             if self.failed(fail) != "fell":  # a tracking error or a drift: run on to the end or a fall
                 fail = self.advance(T, None)
