@@ -141,6 +141,43 @@ def test_a_released_foot_never_rises_above_its_free_swing(walk):
     assert swing_overshoot_m(flick, walk.positions, flags) == pytest.approx(0.05)
 
 
+def test_a_foot_lands_no_higher_than_its_own_swing(walk):
+    """A foot that the network barely lifts (its swing after the ball leaves squashed to a fifth, the heel
+    2 cm over its floor) and that lands well short of its lock (the landed foot slides 40 cm over its
+    stance, so the lock, the run's mean, lies 20 cm past the landing; the root left alone) is carried to the
+    lock no higher than its own swing's peak: the touch-down cone stops there (`FootLockConfig.landing_min_m`).
+    Left whole, the cone lifted the target twice its distance from the lock above the floor and the heel
+    rose 6.7 cm over its swing (the generated midpoints' 17-19 cm: synthetic seed 3 joy+sadness, Bandai
+    seed 0 sadness+fear)."""
+    from emosim.constants import JOINT_INDEX as J
+    from emosim.contact import true_runs
+
+    labels = stance_contacts(walk)
+    lengths = bone_lengths(walk.positions)[0]
+    pos = walk.positions.copy()
+    s = true_runs(~labels[:, 1])[1][0]  # the right ball's lift-off
+    hs, he = true_runs(labels[:, 0])[1]  # the right heel's next stance
+    for p in (0, 1):
+        pos[s:hs, FEET[p], 2] = FLOOR[p] + 0.2 * np.maximum(pos[s:hs, FEET[p], 2] - FLOOR[p], 0.0)
+    fwd = _unit2(pos[he, J["Pelvis"], :2] - pos[hs, J["Pelvis"], :2])
+    for j in ("RightFoot", "RightToe"):  # the landed foot slides forward 40 cm, and stays ahead after
+        pos[hs:he, J[j], :2] += np.linspace(0.0, 0.4, he - hs)[:, None] * fwd
+        pos[he:, J[j], :2] += 0.4 * fwd
+    over = {}
+    for landing in (0.0, None):
+        locked, flags = lock_feet(pos, labels.astype(float), walk.fps, lengths, FLOOR,
+                                  FootLockConfig(landing_min_m=landing, root_follow=False))
+        assert np.allclose(bone_lengths(locked), lengths[None], atol=1e-9)
+        over[landing] = swing_overshoot_m(locked, pos, flags, FLOOR)
+    assert FootLockConfig().landing_min_m == 0.0
+    assert over[0.0] < 0.005
+    assert over[None] > 0.05  # the whole cone: the heel lifted well over its swing
+
+
+def _unit2(v):
+    return v / np.linalg.norm(v)
+
+
 def test_a_free_leg_is_never_stretched_straight_and_a_planted_one_is_left_alone():
     """swing_reach pulls a free ankle towards its hip (the synthetic generator's pull_in) so the leg stays
     below that fraction of its length; the planted foot and every bone are as without it."""
@@ -173,6 +210,8 @@ def test_errors_name_the_problem(walk):
         lock_feet(walk.positions, np.ones((3, 4)), walk.fps, lengths, FLOOR)
     with pytest.raises(ConfigError, match="threshold"):
         FootLockConfig(threshold=1.5)
+    with pytest.raises(ConfigError, match="landing_min_m=-0.01"):
+        FootLockConfig(landing_min_m=-0.01)
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,8 @@ stance flags and then, in this order:
    (after step 1, the residual slide is small) at the point's floor height,
    blended in over `blend_s` before touch-down and out over `blend_s` after
    lift-off, leaving and reaching the floor at an angle (`clearance`), leaving it
-   no higher than the free motion; a point out of stance never goes below its floor;
+   no higher than the free motion and reaching it no higher than the free swing's peak;
+   a point out of stance never goes below its floor;
 3. the pelvis is lowered (smoothly) wherever a leg could not reach its locked
    ankle, as the synthetic generator does (`feet.reach_limited_height`);
 4. the legs are solved again by the generator's two-link IK
@@ -89,10 +90,11 @@ class FootLockConfig:
             catching-up distance above the floor, and the near-vertical foot of heel-off
             carries the ankle up with it (the demo's joy walk: ankles 27-28 cm for a few
             frames at each lift-off, 21-22 cm at the unlocked swing peak;
-            `swing_overshoot_m`). Before touch-down the cone is left whole: capped there
-            too, the 25 synthetic trained-PB walks' root residual rose to 0.104 BW (2 over
-            0.1) and one Bandai walk's skate to 2.4 cm/s, the retargeted toe boxes brushing
-            the floor as the feet came in low (capping lift-off alone: 0.094, 1.2 cm/s).
+            `swing_overshoot_m`). Before touch-down the cone stops at the free point's peak
+            of that swing instead (`landing_min_m`): capped at the free point's height of each
+            frame there too, the 25 synthetic trained-PB walks' root residual rose to 0.104 BW
+            (2 over 0.1) and one Bandai walk's skate to 2.4 cm/s, the retargeted toe boxes
+            brushing the floor as the feet came in low.
         reach: fraction of thigh + shank a leg may stretch to before the pelvis
             is lowered.
         lower_s: the pelvis is lowered by a smooth envelope of the reach deficit this
@@ -110,6 +112,19 @@ class FootLockConfig:
             residual after retargeting: 0.000-0.109 BW (3 of 25 over 0.1) with 0,
             0.000-0.107 (1) with 0.99 (the generator's own value), 0.000-0.093 (0)
             with 0.95; skate and floating as before (README). 0 turns it off.
+        landing_min_m: before touch-down the cone lifts a point no higher than the free point's
+            own peak over that swing (at least this over its floor); None leaves the cone whole.
+            A foot the network barely lifts between two locks far apart (a shuffle, or a lock,
+            the run's mean, well past where the free foot lands) was lifted twice its distance
+            from the landing lock: the generated midpoints' heels and toes rose up to 19 cm over
+            their free swing for a few frames (synthetic seed 3 joy+sadness: the ball 24 cm
+            over a 6-frame gap while its heel stayed down; Bandai seed 0 sadness+fear: a heel
+            24 cm whose free swing peaked at 8 cm). With 0 (lock on, cached networks, before ->
+            after): swing overshoot max, synthetic seeds 0-4 trained 3.00 -> 1.66 cm, midpoints
+            18.96 -> 1.25; Bandai seeds 0 / 1 / 2 midpoints 16.70 / 12.51 / 8.42 -> 2.20 / 1.04 /
+            1.24; trained-PB walks' root residual at most 0.094 -> 0.096 BW (25 of 25 <= 0.1),
+            midpoints' 0.164 -> 0.149; skate and floating within their bounds as before (Bandai
+            seed 2 anger+pride, a swing toe counted as contact, 3.37 -> 3.19 cm/s).
     """
 
     threshold: float = 0.5
@@ -123,6 +138,7 @@ class FootLockConfig:
     reach: float = 0.995
     lower_s: float = 0.5
     swing_reach: float = 0.95
+    landing_min_m: float | None = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold < 1.0:
@@ -131,6 +147,8 @@ class FootLockConfig:
             raise ConfigError(f"foot lock reach {self.reach}: expected a value in (0, 1]")
         if not 0.0 <= self.swing_reach <= 1.0:
             raise ConfigError(f"foot lock swing_reach {self.swing_reach}: expected 0 (off) or a value in (0, 1]")
+        if self.landing_min_m is not None and not self.landing_min_m >= 0:
+            raise ConfigError(f"foot lock landing_min_m={self.landing_min_m}: expected None (off) or a value >= 0")
         for name in ("min_stance_s", "min_gap_s", "bridge_s", "blend_s", "smooth_s", "lower_s", "clearance"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"foot lock {name}={getattr(self, name)}: expected a value >= 0")
@@ -223,12 +241,14 @@ def _rigid_feet(locks: list, foot_m: tuple[float, float]) -> None:
             b_locks[i, :2] = h[:2] + flat * d / max(float(np.linalg.norm(d)), 1e-12)
 
 
-def _targets(points: np.ndarray, locks: list, floor: np.ndarray, blend: int, clearance: float
-             ) -> tuple[np.ndarray, np.ndarray]:
+def _targets(points: np.ndarray, locks: list, floor: np.ndarray, blend: int, clearance: float,
+             landing_min: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Targets (T, 4, 3) and lock weights (T, 4): the locks inside their runs, blended over `blend` frames outside.
 
     Near a lock, a point is at least `clearance` times its horizontal distance from the
-    lock above its floor.
+    lock above its floor: after lift-off no higher than the free point, before touch-down
+    (unless `landing_min` is None) no higher than the free point's peak over that swing or
+    `landing_min` over its floor, whichever is higher.
     """
     T = points.shape[0]
     free = points.copy()
@@ -261,8 +281,16 @@ def _targets(points: np.ndarray, locks: list, floor: np.ndarray, blend: int, cle
             near = np.where((w_b >= w_a)[:, None], lb, la)
             away = np.linalg.norm(target[:, p, :2] - near[:, :2], axis=-1)
             # ... but after lift-off never above the free point: the cone is met by the generated path,
-            # not left above it (before touch-down the cone stays whole: a foot lands at an angle)
+            # not left above it; before touch-down the foot lands at an angle, but no higher than it swings
             cap = np.where(w_b >= w_a, free[:, p, 2], np.inf)
+            if landing_min is not None:  # the free point's own peak over the swing that ends at run a
+                peak = np.full(T, np.inf)
+                for a in range(len(runs)):
+                    s0 = ends[a - 1] if a > 0 else 0
+                    if starts[a] > s0:
+                        peak[s0:starts[a]] = free[s0:starts[a], p, 2].max()
+                peak = np.maximum(peak, floor[p] + landing_min)
+                cap = np.where(w_b >= w_a, cap, peak)
             lifted = np.maximum(target[:, p, 2], np.minimum(floor[p] + clearance * away, cap))
             target[:, p, 2] = np.where(weight[:, p] > 0, lifted, target[:, p, 2])
     return target, weight
@@ -304,7 +332,7 @@ def lock_feet(positions: np.ndarray, contact_values: np.ndarray, fps: float, bon
     feet = pos[:, list(FOOT_INDICES)]
     locks = _locks(feet, flags, floor)
     _rigid_feet(locks, tuple(_bone_length(bone_lengths_m, n[2], n[3]) for n, _ in _LEGS))
-    target, weight = _targets(feet, locks, floor, _frames(config.blend_s, fps), config.clearance)
+    target, weight = _targets(feet, locks, floor, _frames(config.blend_s, fps), config.clearance, config.landing_min_m)
 
     legs = []
     for names, (heel, ball) in _LEGS:
