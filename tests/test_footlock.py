@@ -59,6 +59,27 @@ def test_the_body_follows_its_stance_feet(walk):
     assert np.allclose(kept[:, pelvis, :2], drifted[:, pelvis, :2])
 
 
+def test_the_root_speed_cap_keeps_the_body_no_faster_than_the_network_walks(walk):
+    """A body gliding 0.3 m/s slower than its feet push it (its stance feet slide backwards): followed, it
+    travels as far as the feet push it; with `root_speed_cap` no further than the network's own root, and a
+    body faster than its feet is still brought back onto them."""
+    t = np.arange(walk.n_frames) / walk.fps
+    labels = stance_contacts(walk).astype(float)
+    lengths = bone_lengths(walk.positions)[0]
+    pelvis = JOINT_INDEX["Pelvis"]
+    travel = lambda p: p[-16, pelvis, 0] - p[15, pelvis, 0]  # noqa: E731 (the middle two seconds)
+    slow = walk.positions - np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
+    assert travel(slow) < travel(walk.positions) - 0.5
+    followed, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR)
+    assert abs(travel(followed) - travel(walk.positions)) < 0.1
+    capped, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=True))
+    assert travel(capped) <= travel(slow) + 0.02
+    assert np.allclose(bone_lengths(capped), lengths[None], atol=1e-9)
+    fast = walk.positions + np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
+    capped, _ = lock_feet(fast, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=True))
+    assert abs(travel(capped) - travel(walk.positions)) < 0.1
+
+
 def test_a_stand_in_stance_throughout_keeps_both_feet_planted():
     stand = synth_clip("anger", "stand", duration_s=2.0, fps=30.0)
     pos, flags = lock_feet(_wobble(stand, 0.02), np.ones((stand.n_frames, 4)), stand.fps,

@@ -133,6 +133,7 @@ class FootLockConfig:
     bridge_s: float = 0.07
     blend_s: float = 0.1
     root_follow: bool = True
+    root_speed_cap: bool = False
     smooth_s: float = 0.5
     clearance: float = 2.0
     reach: float = 0.995
@@ -198,14 +199,21 @@ def _box2(x: np.ndarray, width: int) -> np.ndarray:
     return x
 
 
-def _root_follow(pos: np.ndarray, flags: np.ndarray, smooth: int) -> np.ndarray:
-    """Shift the body by minus the mean horizontal slide of the points in stance at both ends of each step."""
+def _root_follow(pos: np.ndarray, flags: np.ndarray, smooth: int, speed_cap: bool = False) -> np.ndarray:
+    """Shift the body by minus the mean horizontal slide of the points in stance at both ends of each step
+    (with `speed_cap`, only as far as keeps the body's smoothed speed at most the network's own)."""
     pts = pos[:, list(FOOT_INDICES), :2]
     step = np.diff(pts, axis=0)  # (T-1, 4, 2)
     w = (flags[1:] & flags[:-1]).astype(np.float64)
     n = w.sum(axis=1, keepdims=True)
     slide = (w[..., None] * step).sum(axis=1) / np.maximum(n, 1.0)
-    shift = np.concatenate([np.zeros((1, 2)), np.cumsum(-_box2(slide, smooth), axis=0)])
+    follow = -_box2(slide, smooth)
+    if speed_cap:
+        own = _box2(np.diff(pos[:, _J["Pelvis"], :2], axis=0), smooth)
+        body = own + follow
+        speed, limit = np.linalg.norm(body, axis=1), np.linalg.norm(own, axis=1)
+        follow = body * np.minimum(1.0, limit / np.maximum(speed, 1e-12))[:, None] - own
+    shift = np.concatenate([np.zeros((1, 2)), np.cumsum(follow, axis=0)])
     out = pos.copy()
     out[:, :, :2] += shift[:, None, :]
     return out
@@ -328,7 +336,7 @@ def lock_feet(positions: np.ndarray, contact_values: np.ndarray, fps: float, bon
     floor = np.asarray(floor_m, dtype=np.float64).reshape(len(FOOT_INDICES))
     flags = stance_flags(values, fps, config)
     if config.root_follow and pos.shape[0] > 1:
-        pos = _root_follow(pos, flags, _frames(config.smooth_s, fps))
+        pos = _root_follow(pos, flags, _frames(config.smooth_s, fps), config.root_speed_cap)
     feet = pos[:, list(FOOT_INDICES)]
     locks = _locks(feet, flags, floor)
     _rigid_feet(locks, tuple(_bone_length(bone_lengths_m, n[2], n[3]) for n, _ in _LEGS))
