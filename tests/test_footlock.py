@@ -70,14 +70,21 @@ def test_the_root_speed_cap_keeps_the_body_no_faster_than_the_network_walks(walk
     travel = lambda p: p[-16, pelvis, 0] - p[15, pelvis, 0]  # noqa: E731 (the middle two seconds)
     slow = walk.positions - np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
     assert travel(slow) < travel(walk.positions) - 0.5
-    followed, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR)
+    followed, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=None))
     assert abs(travel(followed) - travel(walk.positions)) < 0.1
-    capped, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=True))
-    assert travel(capped) <= travel(slow) + 0.02
-    assert np.allclose(bone_lengths(capped), lengths[None], atol=1e-9)
+    assert FootLockConfig().root_speed_cap == 0.3  # the default: capped, at the network's speed or 0.3 m/s
+    for cap in (0.0, 0.3):
+        capped, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=cap))
+        assert travel(capped) <= travel(slow) + 0.02
+        assert np.allclose(bone_lengths(capped), lengths[None], atol=1e-9)
     fast = walk.positions + np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
-    capped, _ = lock_feet(fast, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=True))
+    capped, _ = lock_feet(fast, labels, walk.fps, lengths, FLOOR)
     assert abs(travel(capped) - travel(walk.positions)) < 0.1
+    # a body slower than the floor speed (a stand's sway) follows its feet as without the cap
+    crawl = walk.positions * np.array([0.1, 1.0, 1.0]) - np.stack([0.1 * t, 0 * t, 0 * t], 1)[:, None, :]
+    free, _ = lock_feet(crawl, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=None))
+    capped, _ = lock_feet(crawl, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=0.3))
+    assert np.allclose(capped, free)
 
 
 def test_a_stand_in_stance_throughout_keeps_both_feet_planted():

@@ -9,8 +9,8 @@ stance flags and then, in this order:
 
 1. the root follows the stance feet: the whole body is shifted each frame by
    the mean horizontal slide of the points in stance, so the body travels as
-   far as its planted feet push it instead of gliding over them (the slide
-   is removed, not hidden in the legs);
+   far as its planted feet push it instead of gliding over them, but no faster
+   than the network's own root walks (`root_speed_cap`);
 2. each stance run of each point is locked: its position is the run's mean
    (after step 1, the residual slide is small) at the point's floor height,
    blended in over `blend_s` before touch-down and out over `blend_s` after
@@ -73,6 +73,22 @@ class FootLockConfig:
         blend_s: the lock is blended in over this before touch-down and out over
             this after lift-off.
         root_follow: shift the body by the stance feet's slide (step 1).
+        root_speed_cap: the root follows its stance feet only as far as keeps the body's
+            smoothed horizontal speed (box filter `smooth_s`) at most the network's own root
+            speed, or this (m/s), whichever is higher; the rest of the feet's slide is left to
+            the legs (a lock holds its foot either way). None: the body follows all of it. A
+            network whose stance feet slide backwards steps faster than its root channel
+            walks, and the followed body took the feet's speed: Case 1 seed 0's sadness+fear
+            midpoint walked 1.156 m/s, over both its parents (0.89, 1.131), and failed the
+            midpoint check. The floor keeps a stand, whose root barely moves, following its
+            feet as before (the 75 stands of seeds 0-4 are the same to 1e-15 m with 0.3 and
+            None; with 0 the round trip of seed 1's stands fell to 0.8). Measured on the
+            cached networks, None -> 0.3: Case 1 walk midpoints 49/50 -> 50/50 (seeds 0-4),
+            round trip unchanged; contact study, lock on: trained-PB walks' root residual at
+            most 0.096 -> 0.099 BW (25 of 25 <= 0.1), skate 0.33-0.70 -> 0.35-0.70 cm/s;
+            midpoints' skate at most 0.74 -> 1.01 (synthetic) and Bandai seed 2's 3.19 -> 2.95
+            (anger+pride, the one over 3); Case 1 seed 0 walks in physics (balance, 4 s): anger
+            43.8 -> 34.0 mm root-relative, midpoints 6 -> 7 of 10 complete.
         smooth_s: width of the box filter (applied twice) on the root shift's
             per-frame steps, so the body takes up the stance feet's drift but not
             their frame-to-frame jitter (the legs absorb that). Synthetic walks,
@@ -133,7 +149,7 @@ class FootLockConfig:
     bridge_s: float = 0.07
     blend_s: float = 0.1
     root_follow: bool = True
-    root_speed_cap: bool = False
+    root_speed_cap: float | None = 0.3
     smooth_s: float = 0.5
     clearance: float = 2.0
     reach: float = 0.995
@@ -150,6 +166,8 @@ class FootLockConfig:
             raise ConfigError(f"foot lock swing_reach {self.swing_reach}: expected 0 (off) or a value in (0, 1]")
         if self.landing_min_m is not None and not self.landing_min_m >= 0:
             raise ConfigError(f"foot lock landing_min_m={self.landing_min_m}: expected None (off) or a value >= 0")
+        if self.root_speed_cap is not None and not self.root_speed_cap >= 0:
+            raise ConfigError(f"foot lock root_speed_cap={self.root_speed_cap}: expected None (off) or a speed >= 0 (m/s)")
         for name in ("min_stance_s", "min_gap_s", "bridge_s", "blend_s", "smooth_s", "lower_s", "clearance"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"foot lock {name}={getattr(self, name)}: expected a value >= 0")
@@ -199,19 +217,20 @@ def _box2(x: np.ndarray, width: int) -> np.ndarray:
     return x
 
 
-def _root_follow(pos: np.ndarray, flags: np.ndarray, smooth: int, speed_cap: bool = False) -> np.ndarray:
+def _root_follow(pos: np.ndarray, flags: np.ndarray, smooth: int, speed_cap: float | None = None) -> np.ndarray:
     """Shift the body by minus the mean horizontal slide of the points in stance at both ends of each step
-    (with `speed_cap`, only as far as keeps the body's smoothed speed at most the network's own)."""
+    (with `speed_cap`, only as far as keeps the body's smoothed speed at most the network's own or
+    `speed_cap` m/s per frame's worth, whichever is higher)."""
     pts = pos[:, list(FOOT_INDICES), :2]
     step = np.diff(pts, axis=0)  # (T-1, 4, 2)
     w = (flags[1:] & flags[:-1]).astype(np.float64)
     n = w.sum(axis=1, keepdims=True)
     slide = (w[..., None] * step).sum(axis=1) / np.maximum(n, 1.0)
     follow = -_box2(slide, smooth)
-    if speed_cap:
+    if speed_cap is not None:
         own = _box2(np.diff(pos[:, _J["Pelvis"], :2], axis=0), smooth)
         body = own + follow
-        speed, limit = np.linalg.norm(body, axis=1), np.linalg.norm(own, axis=1)
+        speed, limit = np.linalg.norm(body, axis=1), np.maximum(np.linalg.norm(own, axis=1), speed_cap)
         follow = body * np.minimum(1.0, limit / np.maximum(speed, 1e-12))[:, None] - own
     shift = np.concatenate([np.zeros((1, 2)), np.cumsum(follow, axis=0)])
     out = pos.copy()
@@ -336,7 +355,8 @@ def lock_feet(positions: np.ndarray, contact_values: np.ndarray, fps: float, bon
     floor = np.asarray(floor_m, dtype=np.float64).reshape(len(FOOT_INDICES))
     flags = stance_flags(values, fps, config)
     if config.root_follow and pos.shape[0] > 1:
-        pos = _root_follow(pos, flags, _frames(config.smooth_s, fps), config.root_speed_cap)
+        cap = None if config.root_speed_cap is None else config.root_speed_cap / fps
+        pos = _root_follow(pos, flags, _frames(config.smooth_s, fps), cap)
     feet = pos[:, list(FOOT_INDICES)]
     locks = _locks(feet, flags, floor)
     _rigid_feet(locks, tuple(_bone_length(bone_lengths_m, n[2], n[3]) for n, _ in _LEGS))
