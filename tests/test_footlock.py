@@ -265,6 +265,27 @@ def test_generation_locks_to_the_network_s_channels(net):
     assert off.contacts is None and not np.allclose(off.positions, clip.positions)
 
 
+def test_generation_can_leave_out_its_start_transient(net):
+    """warmup_s: the clip is the tail of a longer one (the same motion, contacts and heights), turned and
+    moved to start at the origin facing +X, as long as asked."""
+    from emosim.data.skeleton import heading_vectors
+    from emosim.model.generate import generate
+
+    whole = generate(net, net.pb[1], 1.5, out_fps=60.0)
+    clip = generate(net, net.pb[1], 1.0, out_fps=60.0, warmup_s=0.5)
+    tail = whole.frames(30)
+    assert clip.n_frames == generate(net, net.pb[1], 1.0, out_fps=60.0).n_frames == tail.n_frames
+    assert np.array_equal(clip.contacts, tail.contacts)
+    assert np.allclose(clip.positions[..., 2], tail.positions[..., 2])
+    assert np.allclose(clip.positions[0, JOINT_INDEX["Pelvis"], :2], 0.0, atol=1e-12)
+    assert np.allclose(heading_vectors(clip.positions[:1])[0], [1.0, 0.0], atol=1e-9)
+    step = lambda p: np.linalg.norm(np.diff(p[..., :2], axis=0), axis=-1)  # noqa: E731 (rigid in the plane)
+    assert np.allclose(step(clip.positions), step(tail.positions))
+    assert not np.allclose(clip.positions[0], whole.positions[0])
+    with pytest.raises(ConfigError, match="warmup_s=-1"):
+        generate(net, net.pb[1], 1.0, warmup_s=-1.0)
+
+
 @pytest.mark.slow
 def test_foot_trace_plot(tmp_path, walk):
     from emosim.plots import plot_foot_traces

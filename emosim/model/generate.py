@@ -113,7 +113,7 @@ def generate_features(model: TrainedRNNPB, pb: np.ndarray, n_frames: int,
 
 def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarray | Clip | None = None,
              out_fps: float | None = None, emotion: str | None = None, rigid: bool = True,
-             foot_lock: bool = True) -> Clip:
+             foot_lock: bool = True, warmup_s: float = 0.0) -> Clip:
     """A clip of `seconds` generated in closed loop from a PB.
 
     Args:
@@ -132,6 +132,13 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
             False is the path without contacts, kept for comparison: the clip
             is the network's joints alone and carries no contacts (the
             retargeter then detects stance on it).
+        warmup_s: generate this much longer and drop it from the start (the transient from
+            the borrowed start pose onto the PB's own attractor, which the midpoint check
+            and the round trip already leave out); the rest is turned and moved back to the
+            origin, facing +X (heights kept). 0: the clip starts at the start pose. Case 1
+            seed 0 walk midpoints in physics (balance, 4 s at 60 Hz, lock on): the three
+            that fall or lose tracking from t = 0 (joy+sadness at 0.25 s, joy+anger,
+            sadness+anger) complete with 1 s dropped, root-relative 19.8-25.6 mm.
     Returns:
         A Clip in the model's view, starting at the origin facing +X.
     """
@@ -139,6 +146,13 @@ def generate(model: TrainedRNNPB, pb: np.ndarray, seconds: float, init: np.ndarr
         raise ConfigError(f"seconds={seconds}: expected a positive length")
     if out_fps is not None and not (np.isfinite(out_fps) and out_fps > 0):
         raise ConfigError(f"out_fps={out_fps}: expected a positive frame rate")
+    if not (np.isfinite(warmup_s) and warmup_s >= 0):
+        raise ConfigError(f"warmup_s={warmup_s}: expected a length >= 0 (s)")
+    if warmup_s > 0:
+        whole = generate(model, pb, seconds + warmup_s, init, out_fps, emotion, rigid, foot_lock)
+        rest = whole.frames(int(round(warmup_s * whole.fps)))
+        turned = rest.canonicalise().positions  # about z and along xy: its heights are rest's, less a floor shift
+        return rest.replace(positions=np.concatenate([turned[..., :2], rest.positions[..., 2:]], axis=-1))
     check_limit("max_seconds", float(seconds), "generate: seconds")
     rate = float(out_fps or model.encoder.fps)
     check_fps(rate, "generate: fps")
