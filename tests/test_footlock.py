@@ -59,6 +59,34 @@ def test_the_body_follows_its_stance_feet(walk):
     assert np.allclose(kept[:, pelvis, :2], drifted[:, pelvis, :2])
 
 
+def test_the_root_speed_cap_keeps_the_body_no_faster_than_the_network_walks(walk):
+    """A body gliding 0.3 m/s slower than its feet push it (its stance feet slide backwards): followed, it
+    travels as far as the feet push it; with `root_speed_cap` no further than the network's own root, and a
+    body faster than its feet is still brought back onto them."""
+    t = np.arange(walk.n_frames) / walk.fps
+    labels = stance_contacts(walk).astype(float)
+    lengths = bone_lengths(walk.positions)[0]
+    pelvis = JOINT_INDEX["Pelvis"]
+    travel = lambda p: p[-16, pelvis, 0] - p[15, pelvis, 0]  # noqa: E731 (the middle two seconds)
+    slow = walk.positions - np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
+    assert travel(slow) < travel(walk.positions) - 0.5
+    followed, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=None))
+    assert abs(travel(followed) - travel(walk.positions)) < 0.1
+    assert FootLockConfig().root_speed_cap == 0.3  # the default: capped, at the network's speed or 0.3 m/s
+    for cap in (0.0, 0.3):
+        capped, _ = lock_feet(slow, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=cap))
+        assert travel(capped) <= travel(slow) + 0.02
+        assert np.allclose(bone_lengths(capped), lengths[None], atol=1e-9)
+    fast = walk.positions + np.stack([0.3 * t, 0 * t, 0 * t], 1)[:, None, :]
+    capped, _ = lock_feet(fast, labels, walk.fps, lengths, FLOOR)
+    assert abs(travel(capped) - travel(walk.positions)) < 0.1
+    # a body slower than the floor speed (a stand's sway) follows its feet as without the cap
+    crawl = walk.positions * np.array([0.1, 1.0, 1.0]) - np.stack([0.1 * t, 0 * t, 0 * t], 1)[:, None, :]
+    free, _ = lock_feet(crawl, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=None))
+    capped, _ = lock_feet(crawl, labels, walk.fps, lengths, FLOOR, FootLockConfig(root_speed_cap=0.3))
+    assert np.allclose(capped, free)
+
+
 def test_a_stand_in_stance_throughout_keeps_both_feet_planted():
     stand = synth_clip("anger", "stand", duration_s=2.0, fps=30.0)
     pos, flags = lock_feet(_wobble(stand, 0.02), np.ones((stand.n_frames, 4)), stand.fps,
@@ -141,6 +169,43 @@ def test_a_released_foot_never_rises_above_its_free_swing(walk):
     assert swing_overshoot_m(flick, walk.positions, flags) == pytest.approx(0.05)
 
 
+def test_a_foot_lands_no_higher_than_its_own_swing(walk):
+    """A foot that the network barely lifts (its swing after the ball leaves squashed to a fifth, the heel
+    2 cm over its floor) and that lands well short of its lock (the landed foot slides 40 cm over its
+    stance, so the lock, the run's mean, lies 20 cm past the landing; the root left alone) is carried to the
+    lock no higher than its own swing's peak: the touch-down cone stops there (`FootLockConfig.landing_min_m`).
+    Left whole, the cone lifted the target twice its distance from the lock above the floor and the heel
+    rose 6.7 cm over its swing (the generated midpoints' 17-19 cm: synthetic seed 3 joy+sadness, Bandai
+    seed 0 sadness+fear)."""
+    from emosim.constants import JOINT_INDEX as J
+    from emosim.contact import true_runs
+
+    labels = stance_contacts(walk)
+    lengths = bone_lengths(walk.positions)[0]
+    pos = walk.positions.copy()
+    s = true_runs(~labels[:, 1])[1][0]  # the right ball's lift-off
+    hs, he = true_runs(labels[:, 0])[1]  # the right heel's next stance
+    for p in (0, 1):
+        pos[s:hs, FEET[p], 2] = FLOOR[p] + 0.2 * np.maximum(pos[s:hs, FEET[p], 2] - FLOOR[p], 0.0)
+    fwd = _unit2(pos[he, J["Pelvis"], :2] - pos[hs, J["Pelvis"], :2])
+    for j in ("RightFoot", "RightToe"):  # the landed foot slides forward 40 cm, and stays ahead after
+        pos[hs:he, J[j], :2] += np.linspace(0.0, 0.4, he - hs)[:, None] * fwd
+        pos[he:, J[j], :2] += 0.4 * fwd
+    over = {}
+    for landing in (0.0, None):
+        locked, flags = lock_feet(pos, labels.astype(float), walk.fps, lengths, FLOOR,
+                                  FootLockConfig(landing_min_m=landing, root_follow=False))
+        assert np.allclose(bone_lengths(locked), lengths[None], atol=1e-9)
+        over[landing] = swing_overshoot_m(locked, pos, flags, FLOOR)
+    assert FootLockConfig().landing_min_m == 0.0
+    assert over[0.0] < 0.005
+    assert over[None] > 0.05  # the whole cone: the heel lifted well over its swing
+
+
+def _unit2(v):
+    return v / np.linalg.norm(v)
+
+
 def test_a_free_leg_is_never_stretched_straight_and_a_planted_one_is_left_alone():
     """swing_reach pulls a free ankle towards its hip (the synthetic generator's pull_in) so the leg stays
     below that fraction of its length; the planted foot and every bone are as without it."""
@@ -173,6 +238,8 @@ def test_errors_name_the_problem(walk):
         lock_feet(walk.positions, np.ones((3, 4)), walk.fps, lengths, FLOOR)
     with pytest.raises(ConfigError, match="threshold"):
         FootLockConfig(threshold=1.5)
+    with pytest.raises(ConfigError, match="landing_min_m=-0.01"):
+        FootLockConfig(landing_min_m=-0.01)
 
 
 @pytest.fixture(scope="module")
@@ -196,6 +263,27 @@ def test_generation_locks_to_the_network_s_channels(net):
     assert (clip.positions[:, FEET, 2] >= net.encoder.contact_floor_m - 1e-9).all()
     off = generate(net, net.pb[0], 2.0, out_fps=60.0, foot_lock=False)  # the path without contacts
     assert off.contacts is None and not np.allclose(off.positions, clip.positions)
+
+
+def test_generation_can_leave_out_its_start_transient(net):
+    """warmup_s: the clip is the tail of a longer one (the same motion, contacts and heights), turned and
+    moved to start at the origin facing +X, as long as asked."""
+    from emosim.data.skeleton import heading_vectors
+    from emosim.model.generate import generate
+
+    whole = generate(net, net.pb[1], 1.5, out_fps=60.0)
+    clip = generate(net, net.pb[1], 1.0, out_fps=60.0, warmup_s=0.5)
+    tail = whole.frames(30)
+    assert clip.n_frames == generate(net, net.pb[1], 1.0, out_fps=60.0).n_frames == tail.n_frames
+    assert np.array_equal(clip.contacts, tail.contacts)
+    assert np.allclose(clip.positions[..., 2], tail.positions[..., 2])
+    assert np.allclose(clip.positions[0, JOINT_INDEX["Pelvis"], :2], 0.0, atol=1e-12)
+    assert np.allclose(heading_vectors(clip.positions[:1])[0], [1.0, 0.0], atol=1e-9)
+    step = lambda p: np.linalg.norm(np.diff(p[..., :2], axis=0), axis=-1)  # noqa: E731 (rigid in the plane)
+    assert np.allclose(step(clip.positions), step(tail.positions))
+    assert not np.allclose(clip.positions[0], whole.positions[0])
+    with pytest.raises(ConfigError, match="warmup_s=-1"):
+        generate(net, net.pb[1], 1.0, warmup_s=-1.0)
 
 
 @pytest.mark.slow
