@@ -27,6 +27,18 @@ def test_track_json_says_the_same_things_in_every_mode(short_reference_path, cap
     assert out["mpjpe_root_relative_mm"] < 40.0
 
 
+def test_track_search_flag_reports_what_it_searched_and_needs_balance(short_reference_path, capsys):
+    assert main(["track", str(short_reference_path), "--search", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["completed"] is True and out["mode"] == "balance"
+    # A still stand never fails nor trips a trigger: nothing to search.
+    assert (out["search_candidates"], out["search_repairs"], out["search_sim_s"]) == (0, 0, 0.0)
+    assert main(["track", str(short_reference_path), "--mode", "pd", "--search"]) == 2
+    assert "--search" in capsys.readouterr().err
+    assert main(["evaluate", str(short_reference_path), "--modes", "pd", "--search"]) == 2
+    assert "--search" in capsys.readouterr().err
+
+
 def test_evaluate_side_by_side(short_reference_path, tmp_path, capsys):
     clip_path = short_reference_path.parent / "pride_stand.npz"
     args = ["evaluate", str(short_reference_path), str(clip_path), "--modes", "pd", "--no-self-collision",
