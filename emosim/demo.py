@@ -76,6 +76,9 @@ class DemoConfig:
         video_quality: "fast" draws the bodies alone (no shadows, floor reflection or anti-aliasing; about
             10x cheaper a frame on a software renderer), "full" the model's whole look
             (emosim.render.RenderQuality).
+        search: run the balance rollouts with the correction search (emosim.sim.search: at each
+            failure, rewind and try corrections of the controller's targets); slower where a
+            motion fails, the same elsewhere.
     """
 
     out_dir: Path = Path("renders/demo")
@@ -88,6 +91,7 @@ class DemoConfig:
     emotions: tuple[str, ...] = EMOTIONS
     preset_changes: tuple[tuple[str, Any], ...] = ()
     video_quality: Literal["fast", "full"] = "fast"
+    search: bool = False
 
     def __post_init__(self) -> None:
         check_choices(self, {"video_quality": "demo video_quality"})
@@ -676,11 +680,15 @@ def _physics_settings(config: DemoConfig):
 
     from emosim.evaluate import ReportConfig
     from emosim.sim import TrackConfig
+    from emosim.sim.search import SearchConfig
 
     rcfg = RetargetConfig.fast() if config.quick else RetargetConfig()
     # Whole rollouts (not stopped at a fall), so the videos show what happened.
+    track = TrackConfig(stop_on_fall=False)
+    if config.search:  # ReportConfig runs the search in its balance mode only
+        track = track.replace(mode="balance", search=SearchConfig())
     report_config = ReportConfig(modes=("balance", "pd") if config.quick else ("balance", "pd", "assist"),
-                                 self_collision=not config.quick, track=TrackConfig(stop_on_fall=False))
+                                 self_collision=not config.quick, track=track)
     return rcfg, report_config
 
 
@@ -908,7 +916,10 @@ def build_page(result: DemoResult, seconds: float, when: str) -> str:
     physics = result.physics
     sections.append("<h2>4. Physical plausibility</h2><p>Generated motions (RNNPB) and their source mocap side by side. "
                     "<em>balance</em>: the humanoid executes the motion on its own actuators (inverse-dynamics balance "
-                    "controller, no force on the body); <em>completed</em> means it reached the end without falling and "
+                    "controller, no force on the body"
+                    + ("; run with the correction search: at each failure the rollout rewound and tried corrections "
+                       "of the controller's targets, the body still on its own actuators" if config.search else "")
+                    + "); <em>completed</em> means it reached the end without falling and "
                     "kept the root-relative error under 100 mm over every second. <em>required residual</em>: the outside "
                     "force the reference itself needs, by the contact QP. Full report: "
                     "<a href=\"plausibility.md\">plausibility.md</a>, <a href=\"plausibility.json\">plausibility.json</a>.</p>"

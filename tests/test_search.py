@@ -116,3 +116,22 @@ def test_the_search_gets_a_pushed_walk_past_the_fall_that_the_controller_alone_h
     pushed = np.flatnonzero(searched.push_force_n[:, 1])
     np.testing.assert_array_equal(pushed, np.flatnonzero(alone.push_force_n[:, 1]))
     assert pushed.size == 6 and searched.external_force_bw().max() == pytest.approx(600.0 / searched.body_weight_n)
+
+
+def test_the_demo_and_the_report_run_the_search_in_balance_only():
+    from emosim.demo import DemoConfig, _physics_settings
+    from emosim.evaluate import ReportConfig
+
+    _, plain = _physics_settings(DemoConfig(quick=True))
+    _, searched = _physics_settings(DemoConfig(quick=True, search=True))
+    assert plain.track.search is None and isinstance(searched.track.search, SearchConfig)
+    assert repr(plain) != repr(searched)  # the physics cache tells them apart (MotionJob.key)
+    # The report runs every mode with the search set: balance searches, pd (which cannot) runs plain.
+    from emosim.evaluate import evaluate_arrays
+    from emosim.humanoid import load_model
+
+    model = load_model()
+    config = ReportConfig(modes=("balance", "pd"), track=searched.track, feasibility=False, self_collision=False)
+    report = evaluate_arrays(model, _standing(model, 31), 120.0, config=config)
+    assert report["balance"]["completed"] and report["pd"]["completed"]
+    assert report["balance"]["search_candidates"] == report["pd"]["search_candidates"] == 0  # a still stand

@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video-quality", choices=("fast", "full"), default="fast",
                    help="fast (default): the bodies alone; full: also shadows, floor reflection and anti-aliasing "
                         "(about 10x the rendering time on a software renderer)")
+    p.add_argument("--search", action="store_true",
+                   help="balance rollouts with the correction search (rewind at each failure, try corrections of "
+                        "the controller's targets; slower where a motion fails)")
     p.set_defaults(func=_demo)
 
 
@@ -35,6 +38,7 @@ def _demo(args: argparse.Namespace) -> int:
 
         raise DataError(f"--data {args.data}: not a folder; expected a folder of .bvh/.mvnx/.csv/.npz clips")
     index = run_demo(DemoConfig(out_dir=args.out, data=args.data, quick=args.quick, seed=args.seed,
-                                cache=not args.no_cache, workers=args.workers, video_quality=args.video_quality))
+                                cache=not args.no_cache, workers=args.workers, video_quality=args.video_quality,
+                                search=args.search))
     print(index)
     return 0

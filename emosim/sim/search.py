@@ -61,17 +61,17 @@ class SearchConfig:
         seed: the random stream of the corrections.
     """
 
-    samples: int = 12
-    backtracks_s: tuple[float, ...] = (0.6, 1.0, 1.6, 2.4)
+    samples: int = 16
+    backtracks_s: tuple[float, ...] = (0.6, 1.0, 1.6)
     lookahead_s: float = 0.8
     segment_s: float = 0.2
     com_sigma_m: float = 0.05
     place_sigma_m: float = 0.08
     trigger_mm: float | None = 60.0
     trigger_com_m: float | None = 0.15
-    sigma_growth: float = 0.5
-    partial: bool = True
-    budget_s: float = 240.0
+    sigma_growth: float = 0.0
+    partial: bool = False
+    budget_s: float = 360.0
     seed: int = 0
 
     def __post_init__(self) -> None:
