@@ -47,6 +47,14 @@ def test_search_config_checks_its_values():
         TrackConfig(mode="balance", search={"samples": 3})
 
 
+def test_the_search_refuses_a_warped_reference_clock(motor):
+    from emosim.sim.balance import BalanceConfig
+
+    config = TrackConfig(mode="balance", balance=BalanceConfig(phase_gain=1.0), search=SearchConfig())
+    with pytest.raises(ConfigError, match="unwarped"):
+        track_arrays(motor, _standing(motor, 10), 120.0, config=config)
+
+
 def test_a_checkpoint_replays_bit_identically_and_a_correction_changes_the_physics(motor):
     q = _standing(motor, 61)
     runner, record = _runner(motor, q)
