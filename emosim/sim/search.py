@@ -53,6 +53,8 @@ class SearchConfig:
             window passes this (mm), before the outcome rule's own threshold; None: only there.
         trigger_com_m: ... or where the centre of mass is this far (horizontally, m) from the
             reference's; None: off.
+        rounds: where no candidate at any backtrack gets past a failure, go through the
+            backtracks again with new candidates, up to this many times in all.
         sigma_growth: the standard deviations grow by this fraction at each further backtrack.
         partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
             furthest (if at least one knot past it) and search again from where it failed.
@@ -69,6 +71,7 @@ class SearchConfig:
     place_sigma_m: float = 0.08
     trigger_mm: float | None = 60.0
     trigger_com_m: float | None = 0.15
+    rounds: int = 2
     sigma_growth: float = 0.0
     partial: bool = False
     budget_s: float = 360.0
@@ -77,6 +80,8 @@ class SearchConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.samples, int) and self.samples >= 1):
             raise ConfigError(f"SearchConfig.samples {self.samples!r}: expected an integer >= 1")
+        if not (isinstance(self.rounds, int) and self.rounds >= 1):
+            raise ConfigError(f"SearchConfig.rounds {self.rounds!r}: expected an integer >= 1")
         backs = tuple(float(b) for b in self.backtracks_s)
         if not backs or not all(np.isfinite(b) and b > 0 for b in backs):
             raise ConfigError(f"SearchConfig.backtracks_s {self.backtracks_s!r}: expected one or more positive seconds")
@@ -235,14 +240,15 @@ class CorrectionSearch:
         sc, T = self.search, self.qpos_ref.shape[0]
         end = min(T, fail + int(round(sc.lookahead_s * self.fps)) + 1)
         budget = int(sc.budget_s / self.dt)
-        tried = set()
         furthest: tuple[int, int, dict] | None = None  # (failing frame, start, knots)
-        for level, back in enumerate(sc.backtracks_s):
+        levels = [(r, level, back) for r in range(sc.rounds) for level, back in enumerate(sc.backtracks_s)]
+        tried = set()
+        for round_, level, back in levels:
             start = max(0, (fail - int(round(back * self.fps))) // self.seg_frames * self.seg_frames)
             start = max((f for f in checkpoints if f <= start), default=0)
-            if start in tried:
+            if (round_, start) in tried:
                 continue
-            tried.add(start)
+            tried.add((round_, start))
             first, last = start // self.seg_frames + 1, -(-fail // self.seg_frames)
             sigma = np.array([sc.com_sigma_m] * 2 + [sc.place_sigma_m] * 2) * (1.0 + sc.sigma_growth * level)
             best: tuple[float, dict] | None = None
@@ -263,7 +269,7 @@ class CorrectionSearch:
                 elif failed > fail and (furthest is None or failed > furthest[0]):
                     furthest = (failed, start, knots)
             if _DEBUG:
-                print(f"search: fail {fail} back {back} start {start} end {end} survivors "
+                print(f"search: round {round_} fail {fail} back {back} start {start} end {end} survivors "
                       f"{'none' if best is None else round(best[0], 1)} furthest "
                       f"{None if furthest is None else furthest[0]} candidates {self.candidates}", flush=True)
             if best is not None:
