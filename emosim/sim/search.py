@@ -54,7 +54,10 @@ class SearchConfig:
         trigger_com_m: ... or where the centre of mass is this far (horizontally, m) from the
             reference's; None: off.
         rounds: where no candidate at any backtrack gets past a failure, go through the
-            backtracks again with new candidates, up to this many times in all.
+            backtracks again with new candidates, up to this many times in all. Measured with 2
+            on the Bandai walks that still fell (seeds 0 and 1, ten rollouts): none more
+            completes (right sad on seed 1 gets from 126 to 203 of 289 frames), at up to twice
+            the time, so it is 1.
         sigma_growth: the standard deviations grow by this fraction at each further backtrack.
         partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
             furthest (if at least one knot past it) and search again from where it failed.
@@ -71,7 +74,7 @@ class SearchConfig:
     place_sigma_m: float = 0.08
     trigger_mm: float | None = 60.0
     trigger_com_m: float | None = 0.15
-    rounds: int = 2
+    rounds: int = 1
     sigma_growth: float = 0.0
     partial: bool = False
     budget_s: float = 360.0
