@@ -356,3 +356,19 @@ def test_sweep_command_runs_case2_per_seed_and_aggregates(tmp_path, capsys):
     for row in rows:  # each run's own outputs, in its own folder
         assert len(list((out / "runs").glob(f"case2_seed={row['seed']}_*/case2.json"))) == 1
 
+
+
+def test_pipeline_config_search_runs_in_balance_and_keeps_old_keys():
+    from emosim.batch import PipelineConfig
+    from emosim.errors import ConfigError
+    from emosim.sim.search import SearchConfig
+
+    plain, searched = PipelineConfig(), PipelineConfig(search=True)
+    assert "search" not in plain.to_dict()  # items keyed before the option existed keep their keys
+    assert searched.to_dict()["search"] is True
+    for config in (plain, searched):
+        assert PipelineConfig.from_dict(config.to_dict()) == config
+    assert plain.report_config().track.search is None
+    assert isinstance(searched.report_config().track.search, SearchConfig)
+    with pytest.raises(ConfigError, match="search"):
+        PipelineConfig(modes=("pd",), search=True)

@@ -28,24 +28,31 @@ class PipelineConfig:
         feasibility: the per-frame contact QP (required residual).
         self_collision: the self-collision probe.
         retarget: "default" (`RetargetConfig()`, as `emosim evaluate`) or "fast" (preview quality).
+        search: the balance mode runs with the correction search (`emosim.sim.search`, defaults).
     """
 
     modes: tuple[str, ...] = ("balance", "pd", "assist")
     feasibility: bool = True
     self_collision: bool = True
     retarget: str = "default"
+    search: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "modes", tuple(self.modes))
         if self.retarget not in RETARGET_CHOICES:
             raise ConfigError(f"retarget {self.retarget!r}: expected one of {', '.join(RETARGET_CHOICES)}")
+        if self.search and "balance" not in self.modes:
+            raise ConfigError(f"search: corrections are searched over the balance controller; modes are {self.modes}")
         self.report_config()  # checks the modes
 
     def report_config(self):
         """The `emosim.evaluate.ReportConfig` of these settings."""
         from emosim.evaluate import ReportConfig
+        from emosim.sim import TrackConfig
+        from emosim.sim.search import SearchConfig
 
-        return ReportConfig(modes=self.modes, self_collision=self.self_collision, feasibility=self.feasibility)
+        track = TrackConfig(mode="balance", search=SearchConfig()) if self.search else TrackConfig()
+        return ReportConfig(modes=self.modes, self_collision=self.self_collision, feasibility=self.feasibility, track=track)
 
     def retarget_config(self):
         """The `retarget.RetargetConfig` of these settings."""
@@ -54,8 +61,12 @@ class PipelineConfig:
         return RetargetConfig.fast() if self.retarget == "fast" else RetargetConfig()
 
     def to_dict(self) -> dict:
-        """JSON-able form (the `config` of every payload)."""
-        return {**dataclasses.asdict(self), "modes": list(self.modes)}
+        """JSON-able form (the `config` of every payload; `search` only when on, so the keys of
+        items made before it existed stay the same)."""
+        out = {**dataclasses.asdict(self), "modes": list(self.modes)}
+        if not self.search:
+            del out["search"]
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "PipelineConfig":

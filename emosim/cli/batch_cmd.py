@@ -40,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-self-collision", action="store_true", help="skip the self-collision probe")
     p.add_argument("--retarget", choices=RETARGET_CHOICES, default="default",
                    help="retargeting settings: default (as emosim evaluate) or fast (preview quality)")
+    p.add_argument("--search", action="store_true",
+                   help="balance with the correction search (rewind at each failure, try corrections of the "
+                        "controller's targets; slower where a motion fails)")
     _add_backend_arguments(p)
     p.set_defaults(func=_batch)
 
@@ -98,7 +101,7 @@ def _batch(args: argparse.Namespace) -> int:
 
     kwargs = _backend_kwargs(args)
     config = PipelineConfig(modes=tuple(m for m in args.modes.split(",") if m), feasibility=not args.no_feasibility,
-                            self_collision=not args.no_self_collision, retarget=args.retarget)
+                            self_collision=not args.no_self_collision, retarget=args.retarget, search=args.search)
     _warn_without_pyarrow()
     if args.spec.is_dir():
         items, shared = folder_items(args.spec, config.to_dict(), skip=[args.out]), None
