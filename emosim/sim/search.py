@@ -58,6 +58,9 @@ class SearchConfig:
             on the Bandai walks that still fell (seeds 0 and 1, ten rollouts): none more
             completes (right sad on seed 1 gets from 126 to 203 of 289 frames), at up to twice
             the time, so it is 1.
+        restarts: a rollout that does not end completed is searched again from the start with new
+            candidates, up to this many more times; the first completed pass is kept, else the
+            one that got furthest.
         sigma_growth: the standard deviations grow by this fraction at each further backtrack.
         partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
             furthest (if at least one knot past it) and search again from where it failed.
@@ -75,6 +78,7 @@ class SearchConfig:
     trigger_mm: float | None = 60.0
     trigger_com_m: float | None = 0.15
     rounds: int = 1
+    restarts: int = 0
     sigma_growth: float = 0.0
     partial: bool = False
     budget_s: float = 360.0
@@ -83,6 +87,8 @@ class SearchConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.samples, int) and self.samples >= 1):
             raise ConfigError(f"SearchConfig.samples {self.samples!r}: expected an integer >= 1")
+        if not (isinstance(self.restarts, int) and self.restarts >= 0):
+            raise ConfigError(f"SearchConfig.restarts {self.restarts!r}: expected an integer >= 0")
         if not (isinstance(self.rounds, int) and self.rounds >= 1):
             raise ConfigError(f"SearchConfig.rounds {self.rounds!r}: expected an integer >= 1")
         backs = tuple(float(b) for b in self.backtracks_s)
@@ -311,10 +317,10 @@ class CorrectionSearch:
         self.check_fall = self.check_tracking = self.triggers = True
         return {0: _Checkpoint(self, 0)}
 
-    def run(self, record) -> tuple[int, bool, float | None, str]:
-        """Steps to the end (or a final failure) with the search; steps done, fell, time to fall, stop reason (as _Physics.run)."""
-        T, fps, cfg = self.qpos_ref.shape[0], self.fps, self.config
-        checkpoints = self.begin(record)
+    def attempt(self, checkpoints: dict) -> int | None:
+        """One pass of the search from the state in `checkpoints`' latest frame to the end: the frame of
+        the failure it ended in (the state is there, or at the end after a tracking failure), or None."""
+        T = self.qpos_ref.shape[0]
         fail = self.advance(T, checkpoints)
         while fail is not None:
             at_failure = _Checkpoint(self, fail)
@@ -330,7 +336,44 @@ class CorrectionSearch:
             self.check_tracking = False  # lost tracking is judged on the whole rollout (tracker._rollout)
             if self.failed(fail) != "fell":  # a tracking error or a drift: run on to the end or a fall
                 fail = self.advance(T, None)
+            self.check_tracking = True
             break
+        return fail
+
+    def tracked(self) -> bool:
+        """Whether the recorded rollout keeps every tracking window's root-relative error under the threshold."""
+        cfg = self.config
+        kp = np.array(self.record.rows["kp"])
+        err = per_frame_error_mm(kp, self.kp_ref[:kp.shape[0]], root_relative=True)
+        n = max(1, int(round(cfg.tracking_window_s * self.fps)))
+        if err.shape[0] < n:
+            return bool(err.mean() <= cfg.tracking_threshold_mm)
+        csum = np.concatenate([[0.0], np.cumsum(err)])
+        return bool(((csum[n:] - csum[:-n]) / n).max() <= cfg.tracking_threshold_mm)
+
+    def run(self, record) -> tuple[int, bool, float | None, str]:
+        """Steps to the end (or a final failure) with the search; steps done, fell, time to fall, stop reason (as _Physics.run).
+
+        With `restarts`, a pass that does not end completed is followed by another from the start
+        with new candidates; the first completed pass is kept, else the one that got furthest.
+        """
+        T, fps, cfg = self.qpos_ref.shape[0], self.fps, self.config
+        checkpoints = self.begin(record)
+        first = checkpoints[0]
+        best = None  # (score, final state, failing frame)
+        for attempt in range(1 + self.search.restarts):
+            if attempt > 0:
+                first.restore(self)
+                checkpoints = {0: first}
+            fail = self.attempt(checkpoints)
+            done = fail is None and self.k == T and self.tracked()
+            score = (done, self.k if fail is None else fail, -self.tracking_cost(0))
+            if best is None or score > best[0]:
+                best = (score, _Checkpoint(self, self.k - 1), fail)
+            if done:
+                break
+        best[1].restore(self)
+        fail = best[2]
         self.check_tracking = False
         fell = fail is not None and self.failed(fail) == "fell"
         diverged = fail is not None and not fell
@@ -340,4 +383,3 @@ class CorrectionSearch:
         if diverged:
             return self.steps, False, None, f"diverged at {fail / fps:.3f} s: non-finite or bad state"
         return self.steps, fell, fail / fps if fell else None, "fell" if fell else "completed"
-
