@@ -143,3 +143,22 @@ def test_the_demo_and_the_report_run_the_search_in_balance_only():
     report = evaluate_arrays(model, _standing(model, 31), 120.0, config=config)
     assert report["balance"]["completed"] and report["pd"]["completed"]
     assert report["balance"]["search_candidates"] == report["pd"]["search_candidates"] == 0  # a still stand
+
+
+@pytest.mark.slow
+def test_restarts_search_again_from_the_start_and_keep_a_real_rollout(motor):
+    # A shove no correction can answer: every pass falls, and each restart runs its own candidates.
+    q = _standing(motor, 121)
+    weight = float(motor.body_subtreemass[0] * 9.81)
+    push = Push((3.0 * weight, 0.0, 0.0), 0.3, 0.2)
+    search = SearchConfig(samples=2, backtracks_s=(0.2,), lookahead_s=0.2)
+    once = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", push=push, search=search))
+    twice = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", push=push,
+                                                             search=dataclasses.replace(search, restarts=1)))
+    assert once.fell and twice.fell and once.search_candidates >= 2
+    assert twice.search_candidates > once.search_candidates  # the second pass ran candidates of its own
+    # The kept pass is a rollout like any other: its frames run from the start to its fall, in order.
+    assert twice.n_frames == int(round(twice.time_to_fall_s * 120.0)) + 1
+    np.testing.assert_array_equal(twice.qpos[0], q[0])
+    alone = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", push=push))
+    assert alone.fell
