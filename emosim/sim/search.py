@@ -60,7 +60,9 @@ class SearchConfig:
             the time, so it is 1.
         restarts: a rollout that does not end completed is searched again from the start with new
             candidates, up to this many more times; the first completed pass is kept, else the
-            one that got furthest.
+            one that got furthest. Measured with 1 on the Bandai walks that still fell (seeds 0
+            and 1, ten rollouts): none completes (back happy on seed 0 gets from 77 to 123 of
+            215 frames, back proud on seed 1 from 103 to 139 of 391), so it is 0.
         sigma_growth: the standard deviations grow by this fraction at each further backtrack.
         partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
             furthest (if at least one knot past it) and search again from where it failed.
