@@ -222,6 +222,10 @@ def ray_events(fn: ItemFunction, items: Iterable[BatchItem], shared: Any = None,
         finally:
             for ref in in_flight:
                 ray.cancel(ref, force=True)
+            if in_flight:
+                # Cancelling is asynchronous: wait until the tasks are gone, so nothing of an interrupted
+                # run still runs (or writes) once it has returned.
+                ray.wait(list(in_flight), num_returns=len(in_flight), timeout=10.0)
     finally:
         if started:
             ray.shutdown()
