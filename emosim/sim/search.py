@@ -4,7 +4,8 @@ The balance controller is feedback: when a walk drifts over a long single suppor
 does at the moment of the fall can bring the body back, and where the next foot lands was
 decided a step earlier. This wraps it in a search in the manner of sampling-based motion
 reconstruction (SAMCON, Liu et al. 2010), much reduced: the rollout runs the controller alone
-until the outcome rule (fell, or lost tracking over a window) fails at frame k; it then rewinds
+until the outcome rule (fell, or lost tracking over a window) fails at frame k, or, earlier, a
+trigger trips (`trigger_mm` over the window, the centre of mass `trigger_com_m` off); it rewinds
 to a checkpoint `backtracks_s` before k and tries `samples` random corrections of the
 controller's targets over that stretch (a horizontal offset of the centre-of-mass target and one
 of the swing foot's landing point, piecewise linear between knots `segment_s` apart), each
