@@ -24,12 +24,12 @@ def _standing(model, frames):
 
 def _runner(motor, q, search=SearchConfig()):
     from emosim.humanoid import finite_difference_qvel
-    from emosim.sim.tracker import _BAD_WARNINGS, _Balance, _Recorder, reference_keypoints
+    from emosim.sim.tracker import _Balance, _Recorder, reference_keypoints
 
     config = TrackConfig(mode="balance", search=search)
     physics = _Balance(motor, q, finite_difference_qvel(motor, q, 120.0), 120.0, config)
     physics.initial_state()
-    return CorrectionSearch(physics, search, reference_keypoints(motor, q), _BAD_WARNINGS), _Recorder(motor)
+    return CorrectionSearch(physics, search, reference_keypoints(motor, q)), _Recorder(motor)
 
 
 def test_search_config_checks_its_values():

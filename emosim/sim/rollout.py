@@ -13,7 +13,7 @@ from emosim.errors import DataError
 from emosim.io import atomic_save_npz
 from emosim.npzfile import read_npz
 
-__all__ = ["Rollout", "per_frame_error_mm"]
+__all__ = ["Rollout", "per_frame_error_mm", "tracking_outcome"]
 
 _PELVIS = JOINT_INDEX["Pelvis"]
 
@@ -24,6 +24,21 @@ def per_frame_error_mm(pred: np.ndarray, ref: np.ndarray, root_relative: bool = 
         pred = pred - pred[:, _PELVIS:_PELVIS + 1]
         ref = ref - ref[:, _PELVIS:_PELVIS + 1]
     return np.linalg.norm(pred - ref, axis=-1).mean(axis=-1) * 1000.0
+
+
+def tracking_outcome(keypoints: np.ndarray, keypoints_ref: np.ndarray, fps: float, threshold_mm: float,
+                     window_s: float) -> float | None:
+    """The time (s) at which the first `window_s` window's mean root-relative MPJPE passes `threshold_mm`, or None."""
+    err = per_frame_error_mm(keypoints, keypoints_ref, root_relative=True)
+    n = max(1, int(round(window_s * fps)))
+    if err.shape[0] < n:
+        means, ends = err.mean(keepdims=True), np.array([err.shape[0] - 1])
+    else:
+        csum = np.concatenate([[0.0], np.cumsum(err)])
+        means = (csum[n:] - csum[:-n]) / n
+        ends = np.arange(n - 1, err.shape[0])
+    bad = np.flatnonzero(means > threshold_mm)
+    return None if bad.size == 0 else float(ends[bad[0]] / fps)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -157,24 +172,21 @@ class Rollout:
     def load(cls, path: str | os.PathLike) -> "Rollout":
         """Read a rollout written by `save`."""
         path = Path(path)
+        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float}  # absent from older files: 0
         scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
                    "wall_time_s": float, "qp_failures": int, "qp_seconds": float, "fell": bool, "tracking_threshold_mm": float,
-                   "tracking_window_s": float, "time_to_fall_s": float}
+                   "tracking_window_s": float, "time_to_fall_s": float, **counts}
         kinds = {str: "str", float: "float", int: "int", bool: "bool"}
         names = [f.name for f in dataclasses.fields(cls)]
         optional = ("sim_time_s", "keypoints_ref_sim_time_m")  # absent from older files; NaN: None
-        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float}  # absent from older files: 0
-        fields = {n: kinds[scalars.get(n, counts.get(n, float))] for n in names}
+        fields = {n: kinds[scalars.get(n, float)] for n in names}
         values = read_npz(path, "rollout", fields, required=tuple(n for n in names if n not in optional and n not in counts))
         for n in optional:
             if n in values and values[n].ndim == 0:
                 values[n] = None
-        for n, kind in counts.items():
-            if n in values:
-                if values[n].ndim != 0:
-                    raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")
-                values[n] = kind(values[n])
         for n, kind in scalars.items():
+            if n not in values:  # an optional count
+                continue
             if values[n].ndim != 0:
                 raise DataError(f"{path}: rollout field {n!r} has shape {values[n].shape}; expected a single value")
             values[n] = kind(values[n])

@@ -32,7 +32,7 @@ import numpy as np
 
 from emosim.config_check import check_range
 from emosim.errors import ConfigError
-from emosim.sim.rollout import per_frame_error_mm
+from emosim.sim.rollout import per_frame_error_mm, tracking_outcome
 
 __all__ = ["CorrectionSearch", "SearchConfig"]
 
@@ -98,16 +98,12 @@ class SearchConfig:
         if not backs or not all(np.isfinite(b) and b > 0 for b in backs):
             raise ConfigError(f"SearchConfig.backtracks_s {self.backtracks_s!r}: expected one or more positive seconds")
         object.__setattr__(self, "backtracks_s", backs)
-        check_range("lookahead_s", self.lookahead_s, ge=0)
         check_range("segment_s", self.segment_s, gt=0)
-        check_range("com_sigma_m", self.com_sigma_m, ge=0)
-        check_range("place_sigma_m", self.place_sigma_m, ge=0)
-        check_range("budget_s", self.budget_s, ge=0)
-        check_range("sigma_growth", self.sigma_growth, ge=0)
-        if self.trigger_mm is not None:
-            check_range("trigger_mm", self.trigger_mm, gt=0)
-        if self.trigger_com_m is not None:
-            check_range("trigger_com_m", self.trigger_com_m, gt=0)
+        for name in ("lookahead_s", "com_sigma_m", "place_sigma_m", "budget_s", "sigma_growth"):
+            check_range(name, getattr(self, name), ge=0)
+        for name in ("trigger_mm", "trigger_com_m"):  # None: off
+            if getattr(self, name) is not None:
+                check_range(name, getattr(self, name), gt=0)
 
 
 class _Checkpoint:
@@ -137,17 +133,16 @@ class CorrectionSearch:
             fall rule and stepping are used (and its controller replaced at each rewind).
         config: the search's settings.
         keypoints_ref: (T, 26, 3) the reference's keypoint sites, for the tracking rule and the cost.
-        bad_warnings: MuJoCo warnings that mean the simulation diverged.
 
     Attributes:
         candidates, repairs, candidate_steps: what the search simulated (Rollout.search_*).
     """
 
-    def __init__(self, physics, config: SearchConfig, keypoints_ref: np.ndarray, bad_warnings):
+    def __init__(self, physics, config: SearchConfig, keypoints_ref: np.ndarray):
         if physics.controller.warped:
             raise ConfigError("TrackConfig.search: the search needs the reference clock unwarped "
                               "(BalanceConfig.phase_gain 0, phase_wait_landing False)")
-        self.physics, self.search, self.kp_ref, self.bad_warnings = physics, config, keypoints_ref, bad_warnings
+        self.physics, self.search, self.kp_ref = physics, config, keypoints_ref
         self.rng = np.random.default_rng(config.seed)
         self.seg_frames = max(1, int(round(config.segment_s * physics.fps)))
         self.knots: dict[int, np.ndarray] = {}  # knot index -> (4,) com (x, y), landing (x, y) offsets
@@ -181,20 +176,21 @@ class CorrectionSearch:
         self.physics.step(s)
 
     # -------------------------------------------------------------- stepping
-    def failed(self, k: int) -> str | None:
-        """Why frame k (just recorded) fails the outcome rule, or None (tracking only while self.check_tracking)."""
-        cfg, d = self.config, self.data
-        if any(d.warning[w].number > 0 for w in self.bad_warnings) or not np.isfinite(d.qpos).all():
+    def failed(self, k: int, triggers: bool = True) -> str | None:
+        """Why frame k (just recorded) fails the outcome rule, or a trigger (with `triggers`), or None.
+
+        A fall is checked only while self.check_fall, the tracking rule and the triggers only while
+        self.check_tracking.
+        """
+        cfg = self.config
+        if self.physics.bad_state() is not None:
             return "diverged"
         if not self.check_fall:
             return None
-        low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
-        tilted = d.xmat[self.tilt_body].reshape(3, 3)[:, 2] @ self.ref_up[k] < self.cos_limit
-        if low or tilted:
+        if self.physics.fallen(k):
             return "fell"
         if not self.check_tracking:
             return None
-        triggers = self.triggers
         n = max(1, int(round(cfg.tracking_window_s * self.fps)))
         if k + 1 >= n:
             kp = np.array(self.record.rows["kp"][k + 1 - n:k + 1])
@@ -209,10 +205,11 @@ class CorrectionSearch:
                 return "drift"
         return None
 
-    def advance(self, stop: int, checkpoints: dict | None) -> int | None:
+    def advance(self, stop: int, checkpoints: dict | None, triggers: bool = True) -> int | None:
         """Step until frame `stop` (exclusive) is recorded or the rule fails; the failing frame or None.
 
-        Saves a checkpoint at every knot frame into `checkpoints` (when given).
+        Saves a checkpoint at every knot frame into `checkpoints` (when given); `triggers` False
+        holds the run to the outcome rule alone (candidates and their replays).
         """
         T = self.qpos_ref.shape[0]
         while self.k < min(stop, T):
@@ -225,7 +222,7 @@ class CorrectionSearch:
                 k = self.k
                 self.record(self.data, self.wrench(), push)
                 self.k += 1
-                if self.failed(k) is not None:
+                if self.failed(k, triggers) is not None:
                     return k
                 if checkpoints is not None and k % self.seg_frames == 0:
                     checkpoints[k] = _Checkpoint(self, k)
@@ -269,9 +266,7 @@ class CorrectionSearch:
                     return fail
                 knots = {i: self.rng.normal(0.0, 1.0, 4) * sigma for i in range(first, last + 1)}
                 self.start_candidate(checkpoints[start], knots)
-                self.triggers = False  # a candidate is held to the outcome rule only
-                failed = self.advance(end, None)
-                self.triggers = True
+                failed = self.advance(end, None, triggers=False)  # a candidate is held to the outcome rule only
                 self.candidates += 1
                 self.candidate_steps += self.steps - checkpoints[start].steps
                 if failed is None:
@@ -298,10 +293,7 @@ class CorrectionSearch:
         for f in [f for f in checkpoints if f > start]:
             del checkpoints[f]
         self.start_candidate(checkpoints[start], knots)
-        self.triggers = False
-        failed = self.advance(end, checkpoints)
-        self.triggers = True
-        return failed
+        return self.advance(end, checkpoints, triggers=False)
 
     def start_candidate(self, checkpoint: _Checkpoint, knots: dict) -> None:
         checkpoint.restore(self)
@@ -311,13 +303,12 @@ class CorrectionSearch:
 
     def begin(self, record) -> dict:
         """Record frame 0 into `record` and get ready to step; the checkpoints, frame 0's among them."""
-        T, cfg = self.qpos_ref.shape[0], self.config
+        T = self.qpos_ref.shape[0]
         self.record = record
         self.record_at = np.round(np.arange(1, T) / self.fps / self.dt).astype(int)
-        self.cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
         record(self.data, self.wrench())
         self.k, self.steps = 1, 0
-        self.check_fall = self.check_tracking = self.triggers = True
+        self.check_fall = self.check_tracking = True
         return {0: _Checkpoint(self, 0)}
 
     def attempt(self, checkpoints: dict) -> int | None:
@@ -345,14 +336,9 @@ class CorrectionSearch:
 
     def tracked(self) -> bool:
         """Whether the recorded rollout keeps every tracking window's root-relative error under the threshold."""
-        cfg = self.config
-        kp = np.array(self.record.rows["kp"])
-        err = per_frame_error_mm(kp, self.kp_ref[:kp.shape[0]], root_relative=True)
-        n = max(1, int(round(cfg.tracking_window_s * self.fps)))
-        if err.shape[0] < n:
-            return bool(err.mean() <= cfg.tracking_threshold_mm)
-        csum = np.concatenate([[0.0], np.cumsum(err)])
-        return bool(((csum[n:] - csum[:-n]) / n).max() <= cfg.tracking_threshold_mm)
+        cfg, kp = self.config, np.array(self.record.rows["kp"])
+        return tracking_outcome(kp, self.kp_ref[:kp.shape[0]], self.fps, cfg.tracking_threshold_mm,
+                                cfg.tracking_window_s) is None
 
     def run(self, record) -> tuple[int, bool, float | None, str]:
         """Steps to the end (or a final failure) with the search; steps done, fell, time to fall, stop reason (as _Physics.run).

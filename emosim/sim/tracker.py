@@ -23,7 +23,7 @@ from emosim.constants import HUMANOID_FOOT_GEOMS, HUMANOID_KEYPOINT_SITES, HUMAN
 from emosim.errors import ShapeError, SimulationError
 from emosim.humanoid import finite_difference_qvel, interpolate_qpos
 from emosim.sim.config import TrackConfig
-from emosim.sim.rollout import Rollout, per_frame_error_mm
+from emosim.sim.rollout import Rollout, tracking_outcome
 
 __all__ = ["ASSIST_BODY", "ASSIST_WELD", "assist_model", "model_and_spec", "track", "track_arrays",
            "reference_keypoints", "same_humanoid", "tracking_outcome"]
@@ -98,21 +98,6 @@ def same_humanoid(model, built) -> bool:
     n = model.nbody
     return ((model.nq, model.nv) == (built.nq, built.nv) and built.nbody >= n
             and np.allclose(built.body_mass[:n], model.body_mass) and np.allclose(built.body_pos[:n], model.body_pos))
-
-
-def tracking_outcome(keypoints: np.ndarray, keypoints_ref: np.ndarray, fps: float, threshold_mm: float,
-                     window_s: float) -> float | None:
-    """The time (s) at which the first `window_s` window's mean root-relative MPJPE passes `threshold_mm`, or None."""
-    err = per_frame_error_mm(keypoints, keypoints_ref, root_relative=True)
-    n = max(1, int(round(window_s * fps)))
-    if err.shape[0] < n:
-        means, ends = err.mean(keepdims=True), np.array([err.shape[0] - 1])
-    else:
-        csum = np.concatenate([[0.0], np.cumsum(err)])
-        means = (csum[n:] - csum[:-n]) / n
-        ends = np.arange(n - 1, err.shape[0])
-    bad = np.flatnonzero(means > threshold_mm)
-    return None if bad.size == 0 else float(ends[bad[0]] / fps)
 
 
 def track(reference, config: TrackConfig = TrackConfig(), model=None, spec=None) -> Rollout:
@@ -190,6 +175,7 @@ class _Physics:
         self.pelvis = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [HUMANOID_ROOT_BODY])[0]
         self.tilt_body = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [_TILT_BODY])[0]
         self.ref_up = _body_up_axes(model, qpos_ref, self.tilt_body)
+        self.cos_limit = np.cos(np.radians(config.tilt_limit_deg))
         push = config.push
         self.push_body = None if push is None else _ids(model, mujoco.mjtObj.mjOBJ_BODY, [push.body])[0]
         self.qp_failures = 0
@@ -237,7 +223,6 @@ class _Physics:
         if warped:  # the clock's lag is bounded: this many more steps always reach the end
             n_steps += int(np.ceil(self.max_clock_lag_s() / dt)) + 2
         record_at = np.round(np.arange(1, T) / fps / dt).astype(int)
-        cos_limit = np.cos(np.radians(cfg.tilt_limit_deg))
         d = self.data
         record(d, self.wrench())
         self.sim_times = [0.0]
@@ -253,20 +238,16 @@ class _Physics:
             # The step whose clock is nearest frame k (as record_at rounds simulation time).
             due = self.clock(steps) >= k / fps - 0.5 * dt if warped else steps >= record_at[k - 1]
             if due:
-                if any(d.warning[w].number > 0 for w in _BAD_WARNINGS) or not np.isfinite(d.qpos).all():
-                    names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
-                    reason = f"diverged at {k / fps:.3f} s: " + (", ".join(names) if names else "non-finite state")
+                bad = self.bad_state()
+                if bad is not None:
+                    reason = f"diverged at {k / fps:.3f} s: {bad}"
                     break
                 record(d, self.wrench(), push)
                 self.sim_times.append(steps * dt)
-                if not fell:
-                    low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
-                    # Tilt relative to the reference's own thorax: a bowed (sad) posture is not a fall.
-                    tilted = d.xmat[self.tilt_body].reshape(3, 3)[:, 2] @ self.ref_up[k] < cos_limit
-                    if low or tilted:
-                        fell, time_to_fall = True, k / fps
-                        if cfg.stop_on_fall:
-                            break
+                if not fell and self.fallen(k):
+                    fell, time_to_fall = True, k / fps
+                    if cfg.stop_on_fall:
+                        break
                 k += 1
         if fell and not reason.startswith("diverged"):
             reason = "fell"
@@ -276,6 +257,21 @@ class _Physics:
 
     def max_clock_lag_s(self) -> float:
         return 0.0
+
+    def bad_state(self) -> str | None:
+        """What is wrong with the state if the simulation diverged (MuJoCo's bad-state warnings, or non-finite qpos), else None."""
+        d = self.data
+        names = [w.name[7:] for w in _BAD_WARNINGS if d.warning[w].number > 0]
+        if names:
+            return ", ".join(names)
+        return None if np.isfinite(d.qpos).all() else "non-finite state"
+
+    def fallen(self, k: int) -> bool:
+        """Whether the body, recorded as frame k, has fallen: pelvis below `fall_height_ratio` of the reference's,
+        or the thorax tilted past `tilt_limit_deg` from the reference thorax's (a bowed, sad posture is not a fall)."""
+        d, cfg = self.data, self.config
+        low = d.xpos[self.pelvis, 2] < cfg.fall_height_ratio * self.qpos_ref[k, 2]
+        return bool(low or d.xmat[self.tilt_body].reshape(3, 3)[:, 2] @ self.ref_up[k] < self.cos_limit)
 
 
 class _PD(_Physics):
@@ -399,8 +395,7 @@ def track_arrays(model, qpos_ref: np.ndarray, fps: float, qvel_ref: np.ndarray |
         if config.search is not None:  # TrackConfig allows it with mode "balance" only
             from emosim.sim.search import CorrectionSearch
 
-            physics.search = CorrectionSearch(physics, config.search, reference_keypoints(sim_model, qpos_ref),
-                                              _BAD_WARNINGS)
+            physics.search = CorrectionSearch(physics, config.search, reference_keypoints(sim_model, qpos_ref))
             outcome = physics.search.run(record)
         else:
             outcome = physics.run(record)
