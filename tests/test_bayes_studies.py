@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from emosim.constants import EMOTIONS
+from emosim.errors import ConfigError
 from emosim.data.synth import synth_kinect_clip
 from emosim.model.bayes_filter import calibrate_stream
-from emosim.model.bayes_studies import _posteriors, bandai_study, synthetic_study
+from emosim.model.bayes_studies import _posteriors, bandai_study, synthetic_ensemble, synthetic_study
 from emosim.model.calibration import calibration
 from emosim.model.config import fast
 from emosim.model.posterior import fit_temperature
@@ -120,4 +121,32 @@ def test_the_posterior_studies_run_from_the_one_cli(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["experiment", "posterior", "synthetic", "--out", str(tmp_path / "s"), "--seeds", "0,x"])
     assert exc.value.code == 2 and "'0,x'" in capsys.readouterr().err
+    assert main(["experiment", "posterior", "synthetic", "--out", str(tmp_path / "s"), "--seeds", "1,1",
+                 "--ensemble"]) == 2
+    assert "two or more different seeds" in capsys.readouterr().err
     assert not (tmp_path / "b").exists() and not (tmp_path / "s").exists()
+
+
+@pytest.mark.slow
+def test_the_synthetic_study_read_by_the_ensemble_of_its_seeds():
+    from emosim.model.ensemble import Ensemble, calibrate_ensemble, ensemble_posterior
+
+    kw = dict(preset=TINY, validation_takes=(2, 4), test_takes=(3,), duration_s=1.5, stream_validation_takes=(4,))
+    reports, models = zip(*[synthetic_study("upper", seed=s, **kw) for s in (0, 1)])
+    ens = synthetic_ensemble(reports, models)
+    clip = lambda k: [synth_kinect_clip(e, "stand", subject="s2", take=k, duration_s=1.5) for e in EMOTIONS]  # noqa: E731
+    va = [c for k in (2, 4) for c in clip(k)]
+    want = calibrate_ensemble(Ensemble(list(models)), va, streams=False)
+    assert ens["temperature"] == pytest.approx(want.temperature)
+    post = ensemble_posterior(want, clip(3), pb_mode="centroid")
+    truth = np.array([EMOTIONS.index(t) for t in reports[0]["truth"]])
+    assert ens["map"]["accuracy"] == pytest.approx(np.mean(post.posterior.argmax(1) == truth))
+    assert ens["map"]["nll"] == pytest.approx(calibration(post.posterior, truth).nll)
+    # each member read alone gives its own study's MAP
+    assert ens["members_map_accuracy"] == pytest.approx([r["test"]["centroid"]["accuracy"] for r in reports])
+    s = ens["streams"]
+    assert s["n_pairs"] == 20 and s["temperature"] == pytest.approx(ens["stream_temperature"])
+    assert s["member_temperatures"] == pytest.approx([m.likelihood.stream_temperature for m in models])
+    assert ens["streams_untempered"]["temperature"] == 1.0
+    with pytest.raises(ConfigError, match="not of one case"):
+        synthetic_ensemble([reports[0], {**reports[1], "test_takes": [4]}], models)

@@ -279,3 +279,63 @@ def test_an_unwritable_out_fails_before_training(tmp_path, data_dir, capsys, mon
     assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("emosim train: error: --out ") and out in err[0], err
+
+
+@pytest.mark.slow
+def test_an_ensemble_file_is_calibrated_and_recognize_reads_it(tmp_path, data_dir, capsys, monkeypatch):
+    """emosim ensemble fits its temperatures on validation clips; recognize --ensemble: per clip, the mixture of each
+    member's own posterior over the ensemble's temperature; --stream through the ensemble filter."""
+    monkeypatch.setenv("EMOSIM_NO_PROGRESS", "1")
+    val = tmp_path / "val"
+    for e in ("joy", "sadness", "fear"):
+        for k in (7, 8):
+            c = toy_clip(e, "walk", take=k, seconds=0.7, fps=30.0)
+            c.save(val / f"{c.name}.npz")
+    paths = [tmp_path / f"walk_s{s}.pt" for s in (0, 1)]
+    for seed, path in zip((0, 1), paths):
+        assert main(["train", "--data", str(data_dir), "--behaviour", "walk", "--out", str(path), "--epochs", "3",
+                     "--seed", str(seed), "--validation", str(val)]) == 0
+        capsys.readouterr()
+    single = []
+    for path in paths:
+        assert main(["recognize", "--model", str(path), "--data", str(data_dir), "--json"]) == 0
+        single.append(json.loads(capsys.readouterr().out))
+    ens_file = tmp_path / "sub" / "walk_ensemble.json"
+    assert main(["ensemble", "--models", *map(str, paths), "--data", str(val), "--out", str(ens_file)]) == 0
+    made = json.loads(capsys.readouterr().out)
+    t, ts = made["temperature"], made["stream_temperature"]
+    assert made["clips"] == 6 and t > 0 and ts > 0 and made["members"] == [str(p) for p in paths]
+    saved = json.loads(ens_file.read_text())
+    assert saved["format"] == "emosim-ensemble" and saved["members"] == ["../walk_s0.pt", "../walk_s1.pt"]
+
+    assert main(["recognize", "--ensemble", str(ens_file), "--data", str(data_dir), "--json", "--stream"]) == 0
+    ens = json.loads(capsys.readouterr().out)
+    assert ens["ensemble"]["file"] == str(ens_file) and len(ens["ensemble"]["members"]) == 2
+    assert ens["ensemble"]["members_accuracy_map"] == pytest.approx([s["accuracy_map"] for s in single])
+    assert ens["accuracy"] == single[0]["accuracy"]  # the PB reading is the first member's
+    assert ens["temperature"] == pytest.approx(t) and ens["calibrated"]
+    for row, a, b in zip(ens["per_clip"], single[0]["per_clip"], single[1]["per_clip"]):
+        assert row["file"] == a["file"] == b["file"]
+        mix = np.array([(a["posterior"][e] + b["posterior"][e]) / 2 for e in ens["emotions"]])
+        hand = mix ** (1 / t) / (mix ** (1 / t)).sum()  # the mixture over the ensemble's own temperature
+        assert np.allclose([row["posterior"][e] for e in ens["emotions"]], hand, atol=1e-9)
+    assert len(ens["stream"][0]["map_trajectory"]) > 1 and "stream_accuracy_map" in ens
+
+    assert main(["recognize", "--data", str(data_dir)]) == 2  # neither --model nor --ensemble
+    assert "one of them" in capsys.readouterr().err
+    other = tmp_path / "two.pt"  # a network of two emotions cannot join
+    two = tmp_path / "two_clips"
+    two.mkdir()
+    for f in data_dir.glob("*.npz"):
+        if "fear" not in f.name:
+            (two / f.name).write_bytes(f.read_bytes())
+    assert main(["train", "--data", str(two), "--behaviour", "walk", "--out", str(other), "--epochs", "3"]) == 0
+    capsys.readouterr()
+    assert main(["ensemble", "--models", str(paths[0]), str(other), "--data", str(val), "--out",
+                 str(tmp_path / "bad.json")]) == 2
+    err = capsys.readouterr().err
+    assert str(other) in err and "expected the first member's" in err and not (tmp_path / "bad.json").exists()
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps({"format": "emosim-ensemble", "members": []}))
+    assert main(["recognize", "--ensemble", str(broken), "--data", str(data_dir)]) == 2
+    assert "broken.json" in capsys.readouterr().err

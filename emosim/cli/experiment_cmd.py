@@ -84,6 +84,9 @@ def _register_posterior(cases) -> None:
                    help="bandai: leave one content (walking direction) out, or one take (20 folds; no inner folds)")
     c.add_argument("--max-new-folds", type=int_in(1), default=None,
                    help="bandai: train at most this many folds in this call; folds are kept in --out and reused")
+    c.add_argument("--ensemble", action="store_true",
+                   help="also read the seeds' networks together as one ensemble (emosim.model.ensemble; "
+                        "needs two or more --seeds)")
     c.set_defaults(func=lambda args: _study("emosim.model.bayes_studies", args))
 
 

@@ -71,8 +71,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where each emotion's likelihood is taken in PB space (default: the checkpoint's)")
     p.set_defaults(func=_calibrate)
 
+    p = sub.add_parser("ensemble", help="read several checkpoints together (Eq. 1 over an ensemble): fit its own "
+                                        "temperatures on validation clips and write the ensemble file")
+    p.add_argument("--models", required=True, type=Path, nargs="+", metavar="CKPT",
+                   help="calibrated checkpoints trained on the same emotions (e.g. other --seed)")
+    p.add_argument("--data", required=True, help="'synth' or a folder of labelled validation clips (never test clips)")
+    p.add_argument("--takes", type=_ints, default=(4, 5), help="synth takes (default 4,5)")
+    p.add_argument("--no-streams", action="store_true", help="fit the batch temperature only")
+    p.add_argument("--out", required=True, type=Path, help="ensemble file to write (.json; names the checkpoints)")
+    p.set_defaults(func=_ensemble)
+
     p = sub.add_parser("recognize", help="recognition mode: fit PBs of new clips, report emotions")
-    p.add_argument("--model", required=True, type=Path)
+    p.add_argument("--model", type=Path, default=None, help="checkpoint (or give --ensemble)")
     p.add_argument("--data", required=True, help="'synth' or a folder of clips")
     p.add_argument("--takes", type=_ints, default=(2, 3), help="synth takes to recognise (default 2,3)")
     p.add_argument("--stream", action="store_true",
@@ -84,6 +94,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where each emotion's likelihood is taken in PB space (default: the checkpoint's)")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
                    help="write reliability.png and pb_posterior.png there")
+    p.add_argument("--ensemble", type=Path, default=None, metavar="JSON",
+                   help="an ensemble file (emosim ensemble): the posterior and the stream filter are the ensemble's "
+                        "(emosim.model.ensemble); the PB reading is its first member's (instead of --model)")
     p.add_argument("--json", action="store_true", help="print JSON (default: a short table)")
     p.set_defaults(func=_recognize)
 
@@ -235,14 +248,42 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ensemble(args: argparse.Namespace) -> int:
+    from emosim.model.checkpoint import load_checkpoint
+    from emosim.model.ensemble import Ensemble, calibrate_ensemble
+
+    members = [load_checkpoint(path)[0] for path in args.models]
+    ens = Ensemble(members, [str(p) for p in args.models])
+    first = members[0]
+    subject = first.subjects[0] if args.data == "synth" else None
+    clips = _load_clips(args.data, first.behaviour, first.encoder.view, subject, args.takes)
+    ens = calibrate_ensemble(ens, clips, streams=not args.no_streams)
+    ens.save(args.out)
+    print(to_json({"ensemble": str(args.out), "members": ens.names, "emotions": list(ens.emotions),
+                   "clips": len(clips), "temperature": ens.temperature, "stream_temperature": ens.stream_temperature,
+                   "members_temperature": [m.likelihood.temperature for m in members],
+                   "members_stream_temperature": [m.likelihood.stream_temperature for m in members]}))
+    return 0
+
+
 def _recognize(args: argparse.Namespace) -> int:
     import numpy as np
 
     from emosim.model.checkpoint import load_checkpoint
     from emosim.model.posterior import likelihood_of
+    from emosim.errors import ConfigError
     from emosim.model.recognize import distance_table, recognize
 
-    model, _ = load_checkpoint(args.model)
+    if (args.model is None) == (args.ensemble is None):
+        raise ConfigError("recognize: give --model CKPT or --ensemble JSON (one of them)")
+    ensemble = None
+    if args.ensemble is not None:
+        from emosim.model.ensemble import Ensemble
+
+        ensemble = Ensemble.load(args.ensemble)
+        model = ensemble.members[0]
+    else:
+        model, _ = load_checkpoint(args.model)
     view = model.encoder.view
     subject = model.subjects[0] if args.data == "synth" else None
     files = _load_files(args.data, model.behaviour, view, subject, args.takes)
@@ -254,7 +295,8 @@ def _recognize(args: argparse.Namespace) -> int:
     rec = recognize(model, clips, progress=True)
     truth = [c.emotion for c in clips]
     names, table = distance_table(model, rec, truth)
-    out = {"model": str(args.model), "clips": len(clips), "accuracy": rec.accuracy(truth), "emotions": names,
+    out = {"model": str(args.model or ensemble.names[0]), "clips": len(clips), "accuracy": rec.accuracy(truth),
+           "emotions": names,
            "distance_table": {"rows_train": names, "cols_recognised": names,
                               "values": [[None if np.isnan(v) else float(v) for v in row] for row in table]},
            "iterations": rec.iterations.tolist(), "iterations_mean": float(rec.iterations.mean()),
@@ -266,10 +308,12 @@ def _recognize(args: argparse.Namespace) -> int:
                    posterior_note="this checkpoint has no likelihood model; retrain it for the posterior")
         post = cal = None
     else:
-        post, cal, block = _posterior_report(model, files, prior, args.pb_mode)
+        post, cal, block = _posterior_report(model, files, prior, args.pb_mode, ensemble)
         out.update(block)
+        if ensemble:
+            out["ensemble"]["file"] = str(args.ensemble)
     if args.stream:
-        out.update(_stream(model, clips, prior, args.switch_rate))
+        out.update(_stream(model, clips, prior, args.switch_rate, ensemble))
     if args.plots is not None:
         from emosim.plots import plot_pb_posterior, plot_reliability
 
@@ -281,8 +325,9 @@ def _recognize(args: argparse.Namespace) -> int:
         return 0
     line = f"accuracy {out['accuracy']:.3f} (PB nearest)"
     if cal is not None:
+        how = f"ensemble of {len(ensemble.members)} networks" if ensemble else f"temperature {post.temperature:.4g}"
         line += (f", {cal.accuracy:.3f} (posterior MAP); ECE {cal.ece:.3f}, Brier {cal.brier:.3f}, NLL {cal.nll:.3f}, "
-                 f"temperature {post.temperature:.4g}")
+                 + how)
     print(f"{line}; {len(clips)} clips, mean iterations {out['iterations_mean']:.0f}")
     print("train\\rec " + " ".join(f"{n:>8}" for n in names))
     for n, row in zip(names, table):
@@ -290,31 +335,42 @@ def _recognize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _posterior_report(model, files, prior, pb_mode):
-    """Eq. 1 for the clips: (EmotionPosterior, Calibration, the JSON fields)."""
+def _posterior_report(model, files, prior, pb_mode, ensemble=None):
+    """Eq. 1 for the clips: (EmotionPosterior, Calibration, the JSON fields); with `ensemble`, the ensemble's."""
     import numpy as np
 
     from emosim.model.calibration import calibration
+    from emosim.model.ensemble import ensemble_posterior
     from emosim.model.posterior import emotion_posterior
 
     clips = [c for _, c in files]
     truth = [c.emotion for c in clips]
-    post = emotion_posterior(model, clips, prior, pb_mode=pb_mode)
+    post = (ensemble_posterior(ensemble, clips, prior, pb_mode=pb_mode) if ensemble
+            else emotion_posterior(model, clips, prior, pb_mode=pb_mode))
     known = [t in post.emotions for t in truth]  # a clip of an emotion the model lacks cannot be scored
-    cal = calibration(post.posterior[known], post.truth_index([t for t, k in zip(truth, known) if k]))
+    y = post.truth_index([t for t, k in zip(truth, known) if k])
+    cal = calibration(post.posterior[known], y)
     names = list(post.emotions)
     block = {"accuracy_map": cal.accuracy, "ece": cal.ece, "brier": cal.brier, "nll": cal.nll,
              "prior": {e: float(p) for e, p in zip(names, np.exp(post.log_prior[0]))},
              **_likelihood_summary(model), "pb_mode": post.pb_mode, "reliability": list(cal.bins),
              "per_clip": [{"file": f, "truth": c.emotion, **post.row(i)} for i, (f, c) in enumerate(files)]}
+    if ensemble:
+        block.update(temperature=ensemble.temperature, stream_temperature=ensemble.stream_temperature,
+                     calibrated=ensemble.n_validation > 0, validation_clips=ensemble.n_validation)
+        block["ensemble"] = {"file": None, "members": ensemble.names,
+                             "members_accuracy_map": [float(np.mean(m.posterior[known].argmax(1) == y))
+                                                      for m in post.members],
+                             "members_temperature": [m.temperature for m in post.members]}
     return post, cal, block
 
 
-def _stream(model, clips, prior, switch_rate: float) -> dict:
-    """Both streaming readings of every clip: the PB lag (paper) and the Bayes filter."""
+def _stream(model, clips, prior, switch_rate: float, ensemble=None) -> dict:
+    """Both streaming readings of every clip: the PB lag (paper) and the Bayes filter (with `ensemble`, its own)."""
     import numpy as np
 
     from emosim.model.bayes_filter import BayesFilter, FilterConfig
+    from emosim.model.ensemble import EnsembleFilter
     from emosim.model.recognize import StreamingRecognizer
 
     stream = []
@@ -323,7 +379,9 @@ def _stream(model, clips, prior, switch_rate: float) -> dict:
         row = {"clip": c.name, "truth": c.emotion, "final": steps[-1].emotion, "final_confidence": steps[-1].confidence,
                "pb_trajectory": [s.pb.round(5).tolist() for s in steps]}
         if model.likelihood is not None:
-            filt = BayesFilter(model, FilterConfig(switch_rate_hz=switch_rate), prior=prior).run(c)
+            config = FilterConfig(switch_rate_hz=switch_rate)
+            filt = (EnsembleFilter(ensemble, config, prior=prior) if ensemble
+                    else BayesFilter(model, config, prior=prior)).run(c)
             row.update(final_map=filt[-1].emotion, map_trajectory=[s.emotion for s in filt],
                        final_posterior={e: float(p) for e, p in zip(model.emotion_names, filt[-1].posterior)})
         stream.append(row)

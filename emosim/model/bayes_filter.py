@@ -52,6 +52,7 @@ from emosim.model.trained import TrainedRNNPB
 
 __all__ = ["FilterConfig", "FilterStep", "BayesFilter", "transition_matrix", "forward_step", "hmm_forward",
            "hmm_forward_many", "stream_log_likelihoods", "switch_error", "fit_stream_temperature", "fit_filter_temperature", "calibrate_stream",
+           "validation_streams",
            "stitch", "SWITCH_DEADLINE_S", "STREAM_OBJECTIVES"]
 
 #: Seconds after a change of emotion (and after the start of a stream) in
@@ -379,6 +380,19 @@ def calibrate_stream(model: TrainedRNNPB, clips: Sequence[Clip], config: FilterC
     No take with two emotions: unchanged.
     """
     lik = likelihood_of(model)
+    streams = validation_streams(model, clips)
+    if not streams:
+        return model
+    t = fit_filter_temperature(model, streams, config, objective=objective)
+    return dataclasses.replace(model, likelihood=lik.replace(stream_temperature=t))
+
+
+def validation_streams(model: TrainedRNNPB, clips: Sequence[Clip]) -> list[tuple[Clip, list[str]]]:
+    """Stitched streams of labelled clips, each with its per-frame truth at the model's rate.
+
+    The clips are grouped by take; within each take, one clip per emotion the
+    model knows (the first) and every ordered pair of them stitched (`stitch`).
+    """
     takes: dict[int, dict[str, Clip]] = {}
     for c in clips:
         if c.emotion in model.emotion_names:
@@ -391,7 +405,4 @@ def calibrate_stream(model: TrainedRNNPB, clips: Sequence[Clip], config: FilterC
             n = len(stream_frames(model, stream))
             cut = int(round(seam * fps / stream.fps))
             streams.append((stream, [a] * cut + [b] * (n - cut)))
-    if not streams:
-        return model
-    t = fit_filter_temperature(model, streams, config, objective=objective)
-    return dataclasses.replace(model, likelihood=lik.replace(stream_temperature=t))
+    return streams

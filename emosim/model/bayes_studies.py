@@ -51,7 +51,8 @@ from emosim.model.recognize import StreamingRecognizer, recognize
 from emosim.model.train import train
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["switch_latency", "stream_report", "synthetic_study", "bandai_study", "prior_check", "score_posteriors",
+__all__ = ["switch_latency", "stream_report", "synthetic_study", "synthetic_ensemble", "bandai_study",
+           "bandai_ensemble", "prior_check", "score_posteriors",
            "SWITCH_WITHIN_S", "HOLDOUTS", "VALIDATION_TAKES"]
 
 #: The switching figure's deadline (seconds after the true change).
@@ -85,10 +86,14 @@ def switch_latency(labels: Sequence[str], seam: int, target: str, fps: float) ->
     return {"reached_s": hit[0] / fps if hit else None, "settled_s": settled / fps if settled is not None else None}
 
 
-def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterConfig = FilterConfig(),
-                  warmup_s: float = 1.0, keep: tuple[str, str] | None = ("joy", "sadness"),
-                  pb_lag: bool = True) -> dict:
+def stream_report(model: TrainedRNNPB | Sequence[TrainedRNNPB], clips: dict[str, Clip],
+                  config: FilterConfig = FilterConfig(), warmup_s: float = 1.0,
+                  keep: tuple[str, str] | None = ("joy", "sadness"), pb_lag: bool = True) -> dict:
     """Every ordered pair (A, B) of `clips` (one per emotion) stitched, through both streaming readings.
+
+    `model`: one network, or an ensemble (`Ensemble`, or a list of networks:
+    `EnsembleFilter`; the PB-lag reading is one network's, so it is left out;
+    "temperature" is the ensemble's, "member_temperatures" the members').
 
     Per pair: switch latencies of the filter's MAP and of the PB-nearest
     label (`switch_latency`; "within": settled on B, for good, within
@@ -98,13 +103,20 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
     per-frame trajectories (for the figure). `pb_lag=False`: the filter only
     (the PB-lag fields are None).
     """
+    from emosim.model.ensemble import Ensemble, EnsembleFilter
+
+    members = None if isinstance(model, TrainedRNNPB) else model if isinstance(model, Ensemble) else Ensemble(model)
+    if members is not None:
+        model, pb_lag = members.members[0], False
+    run_filter = (lambda s: EnsembleFilter(members, config).run(s)) if members else (  # noqa: E731
+        lambda s: BayesFilter(model, config).run(s))
     out, fps = [], model.encoder.fps
     kept = None
     for a, b in itertools.permutations([e for e in model.emotion_names if e in clips], 2):
         stream, seam = stitch(clips[a], clips[b])
         stream = stream.resample(fps) if abs(stream.fps - fps) > 1e-9 else stream
         seam = int(round(seam * fps / clips[a].fps))
-        filt = BayesFilter(model, config).run(stream)
+        filt = run_filter(stream)
         lag = StreamingRecognizer(model).run(stream) if pb_lag else None
         truth = [a] * seam + [b] * (len(filt) - seam)
         post = np.stack([s.posterior for s in filt])
@@ -131,7 +143,10 @@ def stream_report(model: TrainedRNNPB, clips: dict[str, Clip], config: FilterCon
     median = lambda k: float(np.median(settled(k))) if (pb_lag or k == "map") and settled(k) else None  # noqa: E731
     return {"config": {"switch_rate_hz": config.switch_rate_hz, "window": config.window,
                        "emission_frames": config.emission_frames, "temperature": config.temperature},
-            "temperature": BayesFilter(model, config).temperature,
+            "temperature": (EnsembleFilter(members, config).temperature if members
+                            else BayesFilter(model, config).temperature),
+            "member_temperatures": ([BayesFilter(m, config).temperature for m in members.members] if members
+                                    else None),
             "pairs": out, "n_pairs": len(out),
             "map_within": count("map", "within"), "pb_nearest_within": count("pb_nearest", "within"),
             "map_reached_within": count("map", "reached_within"),
@@ -182,8 +197,6 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     per-frame NLL fit beside it reads the first). Train, validation and test
     takes must not share a take. Returns (report, model).
     """
-    from emosim.data.synth import synth_clip, synth_kinect_clip
-
     if case not in ("walk", "stand", "upper"):
         raise DataError(f"unknown case {case!r}; expected walk, stand or upper")
     sets = {"train": set(train_takes), "validation": set(validation_takes), "test": set(test_takes)}
@@ -194,10 +207,8 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     if not set(stream_takes) <= sets["validation"]:
         raise ConfigError(f"synthetic_study: stream_validation_takes {list(stream_takes)}: expected validation "
                           f"takes (one of {sorted(sets['validation'])})")
-    behaviour, view = ("stand", "upper") if case == "upper" else (case, "full")
-    make = synth_kinect_clip if view == "upper" else synth_clip
-    clips = lambda takes: [make(e, behaviour, subject=subject, take=k, duration_s=duration_s)  # noqa: E731
-                           for e in EMOTIONS for k in takes]
+    view = "upper" if case == "upper" else "full"
+    clips = lambda takes: _synthetic_clips(case, takes, subject, duration_s)  # noqa: E731
     tr, va, te = clips(train_takes), clips(validation_takes), clips(test_takes)
     preset = (preset or get_preset("fast")).with_(seed=seed)
     model, train_seconds = _trained(tr, preset, view, progress, Path(models) / f"{case}_s{seed}.pt" if models else None)
@@ -209,7 +220,8 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
     rec_v, rec_t = recognize(model, va), recognize(model, te)
     tau = fit_distance_scale(rec_v.distances, yv)
     raw_t = _posteriors(model, te)
-    report = {"case": case, "seed": seed, "preset": preset.name, "train_takes": list(train_takes),
+    report = {"case": case, "seed": seed, "preset": preset.name, "subject": subject, "duration_s": duration_s,
+              "train_takes": list(train_takes),
               "validation_takes": list(validation_takes), "stream_validation_takes": list(stream_takes),
               "test_takes": list(test_takes),
               "train_seconds": train_seconds, "validation_accuracy": {m: p.accuracy([c.emotion for c in va])
@@ -228,6 +240,118 @@ def synthetic_study(case: str, seed: int = 0, preset: Preset | None = None, trai
         report["stream_temperature"] = model.likelihood.stream_temperature
         report["streams"] = stream_report(model, by_emotion)
     return report, model
+
+
+def _synthetic_clips(case: str, takes: Sequence[int], subject: str, duration_s: float) -> list[Clip]:
+    """The synthetic study's clips of `takes`, every emotion (take-major within each emotion)."""
+    from emosim.data.synth import synth_clip, synth_kinect_clip
+
+    make, behaviour = (synth_kinect_clip, "stand") if case == "upper" else (synth_clip, case)
+    return [make(e, behaviour, subject=subject, take=k, duration_s=duration_s) for e in EMOTIONS for k in takes]
+
+
+def synthetic_ensemble(reports: Sequence[dict], models: Sequence[TrainedRNNPB], streams: bool = True) -> dict:
+    """The synthetic study read by the ensemble of its seeds' networks (emosim.model.ensemble).
+
+    `reports`, `models`: what `synthetic_study` returned for each seed of one
+    case (the networks calibrated: batch and stream temperatures). The
+    ensemble's own temperatures are fitted as the members' were
+    (`calibrate_ensemble`): the batch one on the validation takes, the stream
+    one on the stitched pairs of the stream validation takes. Scores the same
+    unseen takes: the ensemble's MAP beside the members' PB-nearest accuracy
+    (their mean, and the majority vote of their labels, ties to the lowest
+    emotion), and, with `streams`, the stitched test streams through
+    `EnsembleFilter`, with and without the ensemble's stream temperature.
+    """
+    from emosim.model.ensemble import Ensemble, calibrate_ensemble, ensemble_posterior
+
+    if len(reports) != len(models) or not reports:
+        raise ConfigError(f"synthetic_ensemble: {len(reports)} reports for {len(models)} networks")
+    first = reports[0]
+    what = lambda r: (r["case"], r["test_takes"], r["truth"], r.get("subject"), r.get("duration_s"))  # noqa: E731
+    if any(what(r) != what(first) for r in reports[1:]):
+        raise ConfigError("synthetic_ensemble: the reports are not of one case, subject, length and set of test takes")
+    make = lambda takes: _synthetic_clips(first["case"], takes, first.get("subject", "s2"),  # noqa: E731
+                                          first.get("duration_s", 5.0))
+    te, va = make(first["test_takes"]), make(first["validation_takes"])
+    ens = calibrate_ensemble(Ensemble(list(models)), va, streams=False)
+    if streams:
+        stream_va = [c for c in va if c.take in first["stream_validation_takes"]]
+        ens.stream_temperature = calibrate_ensemble(ens, stream_va).stream_temperature
+    names = models[0].emotion_names
+    y = np.array([names.index(c.emotion) for c in te])
+    post = ensemble_posterior(ens, te, pb_mode="centroid")
+    votes = np.array([[names.index(l) for l in r["pb_nearest_labels"]] for r in reports])  # (K, M)
+    vote = [int(np.bincount(col, minlength=len(names)).argmax()) for col in votes.T]
+    out = {"case": first["case"], "seeds": [r["seed"] for r in reports], "test_takes": first["test_takes"],
+           "temperature": ens.temperature, "stream_temperature": ens.stream_temperature,
+           "map": {**score_posteriors(post.posterior, y), "labels": post.labels},
+           "map_untempered": score_posteriors(bayes(post.raw_log_likelihood, np.zeros(len(names))), y),
+           "members_map_accuracy": [float(np.mean(p.posterior.argmax(1) == y)) for p in post.members],
+           "pb_nearest_accuracy_mean": float(np.mean([r["test"]["pb_nearest_accuracy"] for r in reports])),
+           "pb_nearest_vote_accuracy": float(np.mean(np.array(vote) == y))}
+    if streams:
+        by_emotion = {c.emotion: c for c in te if c.take == first["test_takes"][0]}
+        for key, e in (("streams", ens), ("streams_untempered", dataclasses.replace(ens, stream_temperature=None))):
+            rep = stream_report(e, by_emotion)
+            out[key] = {k: rep[k] for k in ("n_pairs", "map_within", "map_reached_within", "map_settled_median_s",
+                                            "map_right_on_second", "temperature", "member_temperatures")}
+            out[key]["missed"] = [f"{r['first']}->{r['second']}" for r in rep["pairs"] if not r["map"]["within"]]
+    return out
+
+
+def bandai_ensemble(reports: Sequence[dict]) -> dict:
+    """The Bandai study read by the ensemble of its seeds' fold networks.
+
+    `reports`: complete `bandai_study` reports of one protocol (holdout,
+    mirror) with different seeds. For every held-out take, each seed's fold
+    network gives its likelihoods at that seed's cross-fitted temperature
+    (`_cross_fit`: fitted on the other folds of the same seed), and the
+    ensemble mixes them (`ensemble_log_likelihood`), over its own temperature,
+    cross-fitted the same way ("untempered": without it); nothing is trained. Also
+    every sub-ensemble of each size, so that one draw of seeds is not the
+    whole story.
+    """
+    from emosim.model.ensemble import ENSEMBLE_TEMPERATURE_BOUNDS, ensemble_log_likelihood
+
+    if len(reports) < 2:
+        raise ConfigError(f"bandai_ensemble: {len(reports)} report(s); an ensemble needs at least two seeds")
+    key = lambda r: (r["holdout"], r["mirror"])  # noqa: E731
+    if len({key(r) for r in reports}) != 1 or not all(r.get("complete") for r in reports):
+        raise ConfigError("bandai_ensemble: the reports must be complete and of one protocol (holdout, mirror)")
+    tags = [f["held_out"] for f in reports[0]["folds"]]
+    by_seed = []
+    for r in reports:
+        folds = {f["held_out"]: f for f in r["folds"]}
+        if sorted(folds) != sorted(tags):
+            raise ConfigError(f"bandai_ensemble: seed {r['seed']} holds other folds than seed {reports[0]['seed']}")
+        by_seed.append([folds[t] for t in tags])
+    y = np.concatenate([f["y"] for f in by_seed[0]])
+    rows = np.repeat(np.arange(len(tags)), [len(f["y"]) for f in by_seed[0]])  # each row's fold
+    out = {"seeds": [r["seed"] for r in reports], "holdout": reports[0]["holdout"], "mirror": reports[0]["mirror"],
+           "n": int(len(y))}
+    flat = np.zeros(len(EMOTIONS))
+    for mode in PB_MODES:
+        tempered = [np.concatenate(_cross_fitted_log_likelihood(folds, mode)) for folds in by_seed]  # K x (n, E)
+        mixture = ensemble_log_likelihood(tempered)
+        # the ensemble's own temperature, cross-fitted as the members' are: fold h's from the other folds' rows
+        temps = [fit_temperature(mixture[rows != h], y[rows != h], bounds=ENSEMBLE_TEMPERATURE_BOUNDS)
+                 for h in range(len(tags))]
+        post = bayes(mixture / np.array(temps)[rows][:, None], flat)
+        untempered = bayes(mixture, flat)
+        members = [float(np.mean(t.argmax(1) == y)) for t in tempered]
+        subsets = {}
+        for size in range(2, len(tempered)):
+            accs = [float(np.mean(bayes(ensemble_log_likelihood([tempered[k] for k in sub]),
+                                        np.zeros(len(EMOTIONS))).argmax(1) == y))
+                    for sub in itertools.combinations(range(len(tempered)), size)]
+            subsets[str(size)] = {"accuracy": accs, "mean": float(np.mean(accs)), "min": float(np.min(accs))}
+        labels = [EMOTIONS[i] for i in post.argmax(1)]
+        out[mode] = {**score_posteriors(post, y), "labels": labels, "members_accuracy": members,
+                     "temperature": temps, "untempered": score_posteriors(untempered, y),
+                     "subsets": subsets, "missed": [f"{t}->{l}" for t, l, k in zip(tags, labels, y)
+                                                    if l != EMOTIONS[k]]}
+    return out
 
 
 def _trained(clips: Sequence[Clip], preset: Preset, view: str, progress: bool,
@@ -439,6 +563,17 @@ def _pool_nested(folds: list[dict]) -> dict:
             "prior_check": _pool_checks(checks)}
 
 
+def _cross_fitted_log_likelihood(folds: list[dict], mode: str) -> list[np.ndarray]:
+    """Each fold's raw log-likelihoods in `mode` over the temperature fitted on the other folds' held-out takes."""
+    out = []
+    for h, f in enumerate(folds):
+        others = [g for k, g in enumerate(folds) if k != h]
+        t = fit_temperature(np.concatenate([g["raw_log_likelihood"][mode] for g in others]),
+                            np.concatenate([g["y"] for g in others]))
+        out.append(np.asarray(f["raw_log_likelihood"][mode]) / t)
+    return out
+
+
 def _cross_fit(folds: list[dict]) -> dict:
     """Each fold's temperature, scale and pb_mode fitted on the other folds' held-out predictions."""
     posts: dict[str, list[np.ndarray]] = {m: [] for m in (*PB_MODES, "baseline_distance_softmax", "kept")}
@@ -553,15 +688,19 @@ def run_cli(args) -> dict:
 
     torch.set_num_threads(max(1, args.threads))
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    ensemble = getattr(args, "ensemble", False)
+    if ensemble and len(set(seeds)) < 2:
+        raise ConfigError(f"--ensemble with --seeds {args.seeds}: an ensemble needs two or more different seeds")
     out = args.out
     summary: dict = {"study": args.study, "seeds": seeds}
     if args.study == "synthetic":
         for case in [c for c in args.cases.split(",") if c]:
-            reports = []
+            reports, members = [], []
             for seed in seeds:
                 rep, model = synthetic_study(case, seed, progress=True, models=args.models)
                 atomic_write_json(out / f"synthetic_{case}_s{seed}.json", rep)
                 reports.append(rep)
+                members.append(model)
                 if seed == seeds[0]:
                     names = model.emotion_names
                     plot_pb_posterior(model, out / f"pb_posterior_{case}.png", np.asarray(rep["pb_recognised"]),
@@ -594,9 +733,21 @@ def run_cli(args) -> dict:
                                                                              "map_settled_median_s", "temperature")}
                                              for r in reports if "streams_nll" in r],
                              "prior_check": [r["prior_check"] for r in reports]}
+            if ensemble:
+                ens = synthetic_ensemble(reports, members)
+                atomic_write_json(out / f"synthetic_{case}_ensemble.json", ens)
+                row = {k: ens[k] for k in ("seeds", "members_map_accuracy", "pb_nearest_accuracy_mean",
+                                           "pb_nearest_vote_accuracy", "temperature", "stream_temperature")}
+                for k in ("map", "map_untempered"):
+                    row[k] = {m: ens[k][m] for m in ("n", "accuracy", "ece", "brier", "nll")}
+                for k in ("streams", "streams_untempered"):
+                    if k in ens:
+                        row[k] = ens[k]
+                summary[case]["ensemble"] = row
     else:
         if args.data is None:
             raise ConfigError("posterior bandai needs --data (the folder of dataset-1_*.bvh files)")
+        complete = []
         for seed in seeds:
             rep = bandai_study(args.data, seed, mirror=args.mirror, progress=True, holdout=args.holdout,
                                nested=not args.no_nested and args.holdout == "content", fold_dir=out / "folds",
@@ -617,10 +768,27 @@ def run_cli(args) -> dict:
                             for k in ("centroid", "region", "kept", "baseline_distance_softmax")}
                 row[how].update(pb_mode_kept=rep[how]["pb_mode_kept"], prior_check=rep[how]["prior_check"])
             summary[f"seed_{seed}"] = row
+            if rep["complete"]:
+                complete.append(rep)
             best = rep["nested"] or rep["cross_fitted"]
             plot_reliability(best["kept"]["bins"], out / f"reliability_bandai_{tag}.png",
                              title=f"Bandai walks, leave one {args.holdout} out, seed {seed}",
                              baseline=best["baseline_distance_softmax"]["bins"])
+        if ensemble:
+            if len(complete) < 2:
+                summary["ensemble"] = {"note": f"{len(complete)} seed(s) complete; the ensemble needs two or more"}
+            else:
+                ens = bandai_ensemble(complete)
+                tag = f"{'take_' if args.holdout == 'take' else ''}{'mirror_' if args.mirror else ''}ensemble"
+                atomic_write_json(out / f"bandai_{tag}.json", ens)
+                summary["ensemble"] = {k: ens[k] for k in ("seeds", "n")}
+                for mode in PB_MODES:
+                    summary["ensemble"][mode] = {k: ens[mode][k] for k in ("accuracy", "ece", "brier", "nll",
+                                                                           "members_accuracy", "missed")}
+                    summary["ensemble"][mode]["subsets"] = {k: {"mean": v["mean"], "min": v["min"]}
+                                                            for k, v in ens[mode]["subsets"].items()}
+                    summary["ensemble"][mode]["untempered"] = {k: ens[mode]["untempered"][k]
+                                                               for k in ("accuracy", "ece", "brier", "nll")}
     name = args.study + ("_take" if args.study == "bandai" and args.holdout == "take" else "") + (
         "_mirror" if args.study == "bandai" and args.mirror else "")
     atomic_write_json(out / f"{name}.json", summary)
