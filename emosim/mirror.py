@@ -148,7 +148,9 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
         out_dir: output folder.
         config: the loop's settings.
         model: the perceiving network (a `TrainedRNNPB` of the observed
-            behaviour, 26-joint view); default the cached synthetic one.
+            behaviour, 26-joint view), or an `emosim.model.ensemble.Ensemble`
+            of such networks (its posterior; its first member answers when the
+            behaviours agree); default the cached synthetic one.
         response_model: the network that answers (default `model` when the
             behaviours agree, else the cached synthetic one).
         progress: stage lines on stderr.
@@ -178,6 +180,11 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
         raise DataError(f"{clip_path}: a {observed.view!r} clip; the loop retargets 26-joint clips to the humanoid")
     behaviour = config.behaviour or guess_behaviour(observed)
     answer = config.response_behaviour or behaviour
+    from emosim.model.ensemble import Ensemble, ensemble_posterior
+
+    perceiver = model if isinstance(model, Ensemble) else None
+    if perceiver is not None:
+        model = perceiver.members[0]
     if model is None:
         say(f"perceiving network: synthetic {behaviour} (cached after the first run)")
         model = synthetic_model(behaviour, progress=progress)
@@ -190,7 +197,8 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
 
     say(f"Eq. 1: posterior of {Path(clip_path).name} ({observed.n_frames} frames, {behaviour})")
     prior = as_distribution(config.prior, names)
-    seen = emotion_posterior(model, [observed], prior)
+    seen = (ensemble_posterior(perceiver, [observed], prior) if perceiver is not None
+            else emotion_posterior(model, [observed], prior))
     perceived = seen.posterior[0]
     state = respond(response_model, perceived, policy)
     pb, target = _state_pb(response_model, state, config)
@@ -235,6 +243,7 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
         "log_likelihood": _probs(seen.log_likelihood[0], names),
         "map": seen.labels[0],
         "temperature": seen.temperature, "pb_mode": seen.pb_mode,
+        "perceived_by": perceiver.names if perceiver is not None else "one network",
         "policy": config.policy,
         "state": _probs(state, names),
         "target": target, "state_pb": config.state_pb,

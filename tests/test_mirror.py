@@ -109,3 +109,24 @@ def test_mirror_answers_an_observed_clip_with_the_state_its_policy_asks_for(tmp_
 
     info = video_info(out / "mirror.mp4")
     assert (info["width"], info["height"]) == (192, 72)  # observed | response side by side
+    assert summary["perceived_by"] == "one network"
+
+    # perceived by an ensemble of this network and another seed's: its posterior is the members' mixture
+    from emosim.model.ensemble import Ensemble, ensemble_posterior
+
+    other = train(clips, model.preset.with_(seed=1)).model
+    ens = Ensemble([model, other], [str(ckpt), str(save_checkpoint(tmp_path / "walk_s1.pt", other))])
+    ens_file = ens.save(tmp_path / "walk_ens.json")
+    out2 = tmp_path / "out2"
+    assert main(["mirror", str(tmp_path / "seen.npz"), "--out", str(out2), "--ensemble", str(ens_file), "--policy",
+                 str(table), "--seconds", "1.0", "--size", "96x72", "--fast-retarget"]) == 0
+    second = json.loads(capsys.readouterr().out)
+    want = ensemble_posterior(ens, [observed]).posterior[0]
+    assert np.allclose([second["posterior"][n] for n in names], want, atol=1e-9)
+    mixed = np.array([second["log_likelihood"][n] for n in names])  # the mixture's, not the first network's
+    assert np.allclose(mixed, ensemble_posterior(ens, [observed]).log_likelihood[0])
+    assert not np.allclose(mixed, [summary["log_likelihood"][n] for n in names])
+    assert second["perceived_by"] == ens.names and second["response"]["pb"] == summary["response"]["pb"]
+    assert main(["mirror", str(tmp_path / "seen.npz"), "--out", str(tmp_path / "o3"), "--ensemble", str(ens_file),
+                 "--model", str(ckpt)]) == 2
+    assert "not both" in capsys.readouterr().err

@@ -26,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"physics mode of the response, one of emosim.sim.MODES (default {DEFAULT_MODE})")
     p.add_argument("--model", type=Path, default=None,
                    help="perceiving network checkpoint (default: the cached synthetic network of the clip's behaviour)")
+    p.add_argument("--ensemble", type=Path, default=None, metavar="JSON",
+                   help="perceive with an ensemble file (emosim ensemble) instead of --model; its first member "
+                        "answers unless --response-model")
     p.add_argument("--response-model", type=Path, default=None, help="answering network (default: --model)")
     p.add_argument("--behaviour", default=None, choices=("stand", "walk"),
                    help="the observed behaviour (default: the clip's label, else from its speed)")
@@ -51,7 +54,16 @@ def _mirror(args: argparse.Namespace) -> int:
                           response_behaviour=args.respond_with, seconds=args.seconds, prior=args.prior,
                           cell_size=parse_size(args.size), fast_retarget=args.fast_retarget, state_pb=args.state_pb,
                           seed=args.seed)
-    model = load_checkpoint(args.model)[0] if args.model else None
+    if args.model and args.ensemble:
+        from emosim.errors import ConfigError
+
+        raise ConfigError("mirror: give --model or --ensemble, not both")
+    if args.ensemble:
+        from emosim.model.ensemble import Ensemble
+
+        model = Ensemble.load(args.ensemble)
+    else:
+        model = load_checkpoint(args.model)[0] if args.model else None
     response = load_checkpoint(args.response_model)[0] if args.response_model else None
     summary = run_mirror(args.clip, args.out, config, model=model, response_model=response)
     print(to_json(summary))
