@@ -141,6 +141,18 @@ def test_the_bandai_ensemble_mixes_each_seeds_cross_fitted_folds():
     assert ens["centroid"]["subsets"]["2"]["accuracy"] == pytest.approx(pairs)
     assert len(ens["centroid"]["missed"]) == round((1 - ens["centroid"]["accuracy"]) * 10)
     json.dumps(ens)  # plain data
+    # a fold of several takes (leave one content out): each row keeps its fold's tag and temperature
+    two = [{"seed": r["seed"], "holdout": "content", "mirror": True, "complete": True,
+            "folds": [{"held_out": "walk", "y": [f["y"][0] for f in r["folds"]],
+                       "raw_log_likelihood": {m: [f["raw_log_likelihood"][m][0] for f in r["folds"]]
+                                              for m in ("centroid", "region")}},
+                      {"held_out": "walk-back", "y": [f["y"][0] for f in r["folds"]][::-1],
+                       "raw_log_likelihood": {m: [f["raw_log_likelihood"][m][0] for f in r["folds"]][::-1]
+                                              for m in ("centroid", "region")}}]} for r in reports]
+    wide = bandai_ensemble(two)
+    assert wide["n"] == 20 and len(wide["centroid"]["temperature"]) == 2
+    assert all(m.split("->")[0] in ("walk", "walk-back") for m in wide["centroid"]["missed"])
+    assert len(wide["centroid"]["missed"]) == round((1 - wide["centroid"]["accuracy"]) * 20)
     with pytest.raises(ConfigError, match="at least two seeds"):
         bandai_ensemble(reports[:1])
     bad = dict(reports[1], mirror=False)

@@ -349,7 +349,7 @@ def bandai_ensemble(reports: Sequence[dict]) -> dict:
         labels = [EMOTIONS[i] for i in post.argmax(1)]
         out[mode] = {**score_posteriors(post, y), "labels": labels, "members_accuracy": members,
                      "temperature": temps, "untempered": score_posteriors(untempered, y),
-                     "subsets": subsets, "missed": [f"{t}->{l}" for t, l, k in zip(tags, labels, y)
+                     "subsets": subsets, "missed": [f"{tags[h]}->{l}" for h, l, k in zip(rows, labels, y)
                                                     if l != EMOTIONS[k]]}
     return out
 
