@@ -227,7 +227,8 @@ def run_mirror(clip_path: str | os.PathLike, out_dir: str | os.PathLike, config:
 
     say("rendering observed | response")
     policy_name = config.policy if isinstance(policy, str) else Path(config.policy).stem
-    cap_obs = f"observed {behaviour}, P(S|A):\n" + format_distribution(perceived, names, top=3)
+    by = f" ({len(perceiver.members)} networks)" if perceiver is not None else ""
+    cap_obs = f"observed {behaviour}, P(S|A){by}:\n" + format_distribution(perceived, names, top=3)
     cap_resp = (f"response ({policy_name}): {answer}\nstate {format_distribution(state, names, top=2)}\n"
                 f"PB ({_fmt_pb(pb, 2)}) | {config.mode}")
     cells = [[GridCell(ref_obs.model(), ref_obs.qpos, ref_obs.fps, label=cap_obs, skeleton=ref_obs.target_positions_m),

@@ -103,9 +103,9 @@ def stream_report(model: TrainedRNNPB | Sequence[TrainedRNNPB], clips: dict[str,
     per-frame trajectories (for the figure). `pb_lag=False`: the filter only
     (the PB-lag fields are None).
     """
-    from emosim.model.ensemble import Ensemble, EnsembleFilter
+    from emosim.model.ensemble import EnsembleFilter, as_ensemble
 
-    members = None if isinstance(model, TrainedRNNPB) else model if isinstance(model, Ensemble) else Ensemble(model)
+    members = None if isinstance(model, TrainedRNNPB) else as_ensemble(model)
     if members is not None:
         model, pb_lag = members.members[0], False
     run_filter = (lambda s: EnsembleFilter(members, config).run(s)) if members else (  # noqa: E731
@@ -276,8 +276,7 @@ def synthetic_ensemble(reports: Sequence[dict], models: Sequence[TrainedRNNPB], 
     te, va = make(first["test_takes"]), make(first["validation_takes"])
     ens = calibrate_ensemble(Ensemble(list(models)), va, streams=False)
     if streams:
-        stream_va = [c for c in va if c.take in first["stream_validation_takes"]]
-        ens.stream_temperature = calibrate_ensemble(ens, stream_va).stream_temperature
+        ens = calibrate_ensemble(ens, [c for c in va if c.take in first["stream_validation_takes"]], batch=False)
     names = models[0].emotion_names
     y = np.array([names.index(c.emotion) for c in te])
     post = ensemble_posterior(ens, te, pb_mode="centroid")

@@ -48,6 +48,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+from scipy.special import logsumexp
 
 from emosim.data.clip import Clip
 from emosim.errors import ConfigError, DataError, ModelError
@@ -57,7 +58,7 @@ from emosim.model.posterior import EmotionPosterior, bayes, emotion_posterior, f
 from emosim.model.recognize import stream_frames
 from emosim.model.trained import TrainedRNNPB
 
-__all__ = ["Ensemble", "EnsemblePosterior", "EnsembleFilter", "ensemble_log_likelihood", "ensemble_posterior",
+__all__ = ["Ensemble", "as_ensemble", "EnsemblePosterior", "EnsembleFilter", "ensemble_log_likelihood", "ensemble_posterior",
            "check_members", "calibrate_ensemble", "ENSEMBLE_FORMAT", "ENSEMBLE_TEMPERATURE_BOUNDS"]
 
 #: The "format" field of an ensemble file (`Ensemble.save`).
@@ -66,12 +67,6 @@ ENSEMBLE_FORMAT = "emosim-ensemble"
 #: the mixture itself: on validation clips that every member reads right, the NLL falls without
 #: end as T falls (the synthetic stands: T 0.01 at a lower bound of 0.01, every posterior 0 or 1).
 ENSEMBLE_TEMPERATURE_BOUNDS = (1.0, 1e4)
-
-
-def _logsumexp(x: np.ndarray, axis: int) -> np.ndarray:
-    top = np.max(x, axis=axis, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
-    return np.squeeze(top, axis) + np.log(np.sum(np.exp(x - top), axis=axis))
 
 
 def ensemble_log_likelihood(member_log_likelihoods: Sequence[np.ndarray]) -> np.ndarray:
@@ -85,8 +80,8 @@ def ensemble_log_likelihood(member_log_likelihoods: Sequence[np.ndarray]) -> np.
     lls = np.stack([np.asarray(ll, dtype=np.float64) for ll in member_log_likelihoods])
     if not np.isfinite(lls).all():
         raise ConfigError("ensemble_log_likelihood: a member's log-likelihood is not finite")
-    normalised = lls - _logsumexp(lls, axis=-1)[..., None]
-    return _logsumexp(normalised, axis=0) - math.log(len(member_log_likelihoods))
+    normalised = lls - logsumexp(lls, axis=-1, keepdims=True)
+    return logsumexp(normalised, axis=0) - math.log(len(member_log_likelihoods))
 
 
 def check_members(models: Sequence[TrainedRNNPB], names: Sequence[str] | None = None) -> tuple[str, ...]:
@@ -193,7 +188,8 @@ class Ensemble:
             raise ModelError(f"{path}: {exc}") from None
 
 
-def _members(ensemble: "Ensemble | Sequence[TrainedRNNPB]", names: Sequence[str] | None) -> Ensemble:
+def as_ensemble(ensemble: "Ensemble | Sequence[TrainedRNNPB]", names: Sequence[str] | None = None) -> Ensemble:
+    """An `Ensemble` as it is, or one made of a list of members (ensemble temperatures 1)."""
     return ensemble if isinstance(ensemble, Ensemble) else Ensemble(list(ensemble), list(names or []))
 
 
@@ -225,7 +221,7 @@ def ensemble_posterior(ensemble: Ensemble | Sequence[TrainedRNNPB], clips: Seque
         pb_mode: "centroid" or "region" for every member (default: each member's own).
         names: what to call each member in an error (with a list of members).
     """
-    ens = _members(ensemble, names)
+    ens = as_ensemble(ensemble, names)
     members = tuple(emotion_posterior(m, clips, pb_mode=pb_mode) for m in ens.members)
     raw = ensemble_log_likelihood([p.log_likelihood for p in members])
     ll = raw / ens.temperature
@@ -250,7 +246,7 @@ class EnsembleFilter:
 
     def __init__(self, ensemble: Ensemble | Sequence[TrainedRNNPB], config: FilterConfig = FilterConfig(),
                  prior: Mapping[str, float] | np.ndarray | str | None = None, names: Sequence[str] | None = None):
-        ens = _members(ensemble, names)
+        ens = as_ensemble(ensemble, names)
         self.emotions = ens.emotions
         self.models, self.config = ens.members, config
         own = dataclasses.replace(config, temperature=None)
@@ -258,7 +254,7 @@ class EnsembleFilter:
         self.temperature = config.temperature or ens.stream_temperature or 1.0
         self.log_A = self.members[0].log_A
         self._log_post = log_prior(prior, self.emotions, 1)[0]
-        self._frame = 0
+        self._frames = 0  # frames pushed
 
     def mixture_log_likelihood(self, positions: np.ndarray) -> np.ndarray:
         """Add one frame (J, 3) to every member's window; the (E,) mixture log-likelihood before the
@@ -273,10 +269,10 @@ class EnsembleFilter:
     def push(self, positions: np.ndarray) -> FilterStep:
         """Add one frame (J, 3) metres at the members' rate; return the posterior after it."""
         ll = self.mixture_log_likelihood(positions) / self.temperature
-        self._log_post = forward_step(self._log_post, ll, self.log_A if self._frame > 0 else None)
-        self._frame += 1
+        self._log_post = forward_step(self._log_post, ll, self.log_A if self._frames > 0 else None)
+        self._frames += 1
         post = np.exp(self._log_post)
-        return FilterStep(frame=self.members[0]._window.frame, posterior=post,
+        return FilterStep(frame=self._frames - 1, posterior=post,
                           emotion=self.emotions[int(np.argmax(post))], log_likelihood=ll)
 
     def run(self, clip: Clip) -> list[FilterStep]:
@@ -286,7 +282,7 @@ class EnsembleFilter:
 
 def calibrate_ensemble(ensemble: Ensemble | Sequence[TrainedRNNPB], clips: Sequence[Clip], streams: bool = True,
                        config: FilterConfig = FilterConfig(), objective: str = "switch",
-                       names: Sequence[str] | None = None) -> Ensemble:
+                       names: Sequence[str] | None = None, batch: bool = True) -> Ensemble:
     """The ensemble with its own temperatures fitted on labelled validation clips (never the test takes).
 
     Batch: the temperature minimising the validation NLL of the mixture
@@ -294,17 +290,19 @@ def calibrate_ensemble(ensemble: Ensemble | Sequence[TrainedRNNPB], clips: Seque
     `calibrate_stream` stitches them (every ordered pair within each take),
     and the stream temperature fitted on the mixture's per-frame
     log-likelihoods by `objective` (`fit_stream_temperature`). The members'
-    own temperatures stay as they are.
+    own temperatures stay as they are; `batch=False` / `streams=False` keep
+    the ensemble's batch / stream temperature as it is.
     """
-    ens = _members(ensemble, names)
+    ens = as_ensemble(ensemble, names)
     known = [c for c in clips if c.emotion in ens.emotions]
     if not known:
         raise DataError(f"calibrate_ensemble: none of the {len(clips)} clips is of an emotion the ensemble knows "
                         f"({', '.join(ens.emotions)})")
-    y = np.array([ens.emotions.index(c.emotion) for c in known])
-    raw = ensemble_posterior(dataclasses.replace(ens, temperature=1.0), known).raw_log_likelihood
-    t = fit_temperature(raw, y, bounds=ENSEMBLE_TEMPERATURE_BOUNDS)
-    ts = ens.stream_temperature
+    t, ts = ens.temperature, ens.stream_temperature
+    if batch:
+        y = np.array([ens.emotions.index(c.emotion) for c in known])
+        raw = ensemble_posterior(ens, known).raw_log_likelihood  # before the ensemble's own temperature
+        t = fit_temperature(raw, y, bounds=ENSEMBLE_TEMPERATURE_BOUNDS)
     if streams:
         pairs = validation_streams(ens.members[0], known)
         if pairs:
@@ -315,4 +313,5 @@ def calibrate_ensemble(ensemble: Ensemble | Sequence[TrainedRNNPB], clips: Seque
                 ys.append(np.array([ens.emotions.index(e) for e in truth]))
             ts = fit_stream_temperature(lls, ys, f.log_A, ens.members[0].encoder.fps, objective, SWITCH_DEADLINE_S,
                                         ENSEMBLE_TEMPERATURE_BOUNDS)
-    return dataclasses.replace(ens, temperature=t, stream_temperature=ts, n_validation=len(known))
+    return dataclasses.replace(ens, temperature=t, stream_temperature=ts,
+                               n_validation=len(known) if batch else ens.n_validation)
