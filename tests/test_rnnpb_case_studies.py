@@ -52,6 +52,11 @@ def test_case1_reports_closed_loop_and_midpoints(tmp_path, monkeypatch):
     assert all(0 <= m["data_interval_takes_between_ge2"] <= 10 for m in walk["midpoints"].values())
     assert walk["data_interval_failing"] == sorted(n for n, m in walk["midpoints"].items()
                                                    if not m["data_interval_expected_ge2"])
+    # per take: a pair is on the list if the data's blend fails it on any of its 10 takes
+    assert walk["data_interval_failing_takes"] == sorted(n for n, m in walk["midpoints"].items()
+                                                         if m["data_interval_takes_between_ge2"] < 10)
+    assert walk["midpoints_failing_where_data_passes"] == [n for n in walk["midpoints_failing"]
+                                                           if n not in walk["data_interval_failing_takes"]]
     assert len(list((tmp_path / "generated").glob("walk_*.npz"))) == 15
     long = walk["closed_loop_long"]
     assert all(len(r["motion_energy_mps"]["generated_by_second"]) == 2 for r in long.values())

@@ -192,6 +192,66 @@ def test_interval_prior_gradient_matches_finite_differences():
     assert one == (0.0, {})  # one emotion: nothing lies between
 
 
+def test_hand_feature_indices_are_the_hands_pose():
+    """pose_feature_indices names exactly the feature columns a joint's position moves, in either view."""
+    from emosim.constants import NUM_JOINTS, UPPER_BODY_INDICES, view_index
+    from emosim.model.encoding import pose_feature_indices, raw_features
+
+    rng = np.random.default_rng(2)
+    pos = rng.normal(scale=0.3, size=(4, NUM_JOINTS, 3)) + np.array([0.0, 0.0, 1.0])
+    for view, full_pos in (("full", pos), ("upper", pos[:, list(UPPER_BODY_INDICES)])):
+        base = raw_features(full_pos, 30.0)
+        for names in (["RightHand"], ["LeftForearm", "RightHand"]):
+            moved = full_pos.copy()
+            for n in names:
+                moved[:, view_index(view, n)] += (0.05, -0.02, 0.03)
+            changed = np.flatnonzero(np.abs(raw_features(moved, 30.0) - base).max(0) > 1e-12)
+            assert changed.tolist() == pose_feature_indices(view, names).tolist(), (view, names)
+    assert pose_feature_indices("upper", ["RightHandTip", "T8"]).size == 0  # not in the view / the root
+    assert pose_feature_indices("full", ["RightHandTip"]).size == 3
+
+
+def test_interval_prior_hand_weight():
+    """A standing network's prior weights its hands' std term, in the cost and (finite differences) its gradient."""
+    from emosim.model.encoding import Encoder, feature_dim, pose_feature_indices
+    from emosim.model.train import interval_prior_grads, interval_std_weight
+
+    D = feature_dim("upper")
+    net = RNNPB(D, 5, 2, seed=4, dtype=torch.float64)
+    rng = np.random.default_rng(1)
+    pb = np.array([[0.2, 0.3], [0.8, 0.6]])
+    x0, mu, sd = rng.normal(size=(2, D)), rng.normal(size=(2, D)), rng.uniform(0.5, 1.0, size=(2, D))
+    tc = fast().train.__class__(interval_prior=2.0, interval_frames=10, interval_skip=2, interval_stand_hand_weight=6.0)
+    hands = pose_feature_indices("upper", ("RightForearm", "RightHand", "LeftForearm", "LeftHand"))
+    weight = np.ones(D)
+    weight[hands] = 6.0
+
+    def run(w):
+        return interval_prior_grads(net, pb, x0, mu, sd, tc, torch.Generator().manual_seed(5), std_weight=w)
+
+    even = run(None)[0]
+    assert run(np.ones(D))[0] == pytest.approx(even, rel=1e-12)
+    assert run(weight)[0] > even  # the hands' std term counts six times
+    cost, grads = run(weight)
+    w_out = net.params["W_out"].view(-1)
+    for k in (0, 7, 31):
+        old = float(w_out[k])
+        w_out[k] = old + 1e-6
+        up = run(weight)[0]
+        w_out[k] = old - 1e-6
+        down = run(weight)[0]
+        w_out[k] = old
+        num = (up - down) / 2e-6
+        assert abs(float(grads["W_out"].reshape(-1)[k]) - num) <= 1e-5 * max(1.0, abs(num)), k
+    # train's weights: the hands of a standing network only
+    enc = Encoder.fit([toy_clip("joy", view="upper")], "upper")
+    assert interval_std_weight(enc, "stand", tc).tolist() == weight.tolist()
+    assert (interval_std_weight(enc, "walk", tc) == 1.0).all()
+    with pytest.raises(ConfigError, match="interval_stand_hand_weight"):
+        fast().with_(interval_stand_hand_weight=0.0)
+    assert paper().train.interval_stand_hand_weight == 1.0 and fast().train.interval_stand_hand_weight == 20.0
+
+
 @pytest.mark.slow
 def test_interval_prior_option():
     clips = _clips()

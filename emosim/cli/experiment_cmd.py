@@ -50,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         c.add_argument("--seed", type=int, default=None, help="training seed (default: the preset's, 0)")
         c.add_argument("--interval-prior", type=float_in(0.0, 1e12, lo_open=False), default=None, metavar="W",
                        help="weight of the interval prior (default: the preset's; fast 100, paper 0 = off)")
+        c.add_argument("--interval-stand-hand-weight", type=float_in(0.0, 1e12), default=None, metavar="W",
+                       help="a standing network's prior: its std term on the forearms and hands counts W times "
+                            "(default: the preset's; fast 20, paper 1; 1 gives the fast preset before it)")
         c.add_argument("--threads", type=_threads, default=None,
                        help="torch threads; results depend on it a little (BLAS sums in another order)")
         c.add_argument("--contacts", default=None, choices=("on", "off", "auto"),
@@ -127,7 +130,7 @@ def _preset(args):
     from emosim.cli.argtypes import preset_from_args
 
     return preset_from_args(args.preset, contacts=args.contacts, pb_init=args.pb_init, seed=args.seed,
-                            interval_prior=args.interval_prior)
+                            interval_prior=args.interval_prior, interval_stand_hand_weight=args.interval_stand_hand_weight)
 
 
 def _round_trip_summary(r: dict) -> dict:
@@ -155,7 +158,8 @@ def _run(args) -> int:
     if args.case == "case1":
         rep = cs.case1_generation(args.out, preset, test_takes=args.test_takes, progress=True)
         summary = {b: {**{k: e[k] for k in ("train_seconds", "final_loss", "min_pb_distance", "midpoints_between_ge2",
-                                            "midpoints_failing", "data_interval_failing", "still_by_end_of_long")},
+                                            "midpoints_failing", "data_interval_failing", "data_interval_failing_takes",
+                                            "midpoints_failing_where_data_passes", "still_by_end_of_long")},
                        **_round_trip_summary(e["round_trip"]),
                        "unseen_takes_accuracy": e.get("unseen_takes", {}).get("accuracy")}
                    for b, e in rep["behaviours"].items()}

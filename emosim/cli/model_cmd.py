@@ -43,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--interval-prior", type=float_in(0.0, 1e12, lo_open=False), default=None, metavar="W",
                    help="weight of the interval prior (default: the preset's; fast 100, paper 0 = off; "
                         "see emosim.model.config)")
+    p.add_argument("--interval-stand-hand-weight", type=float_in(0.0, 1e12), default=None, metavar="W",
+                   help="a standing network's prior: its std term on the forearms and hands counts W times "
+                        "(default: the preset's; fast 20, paper 1)")
     p.add_argument("--subject", default=None, help="only this subject's clips (synth default: s2)")
     p.add_argument("--takes", type=_ints, default=(0, 1), help="synth takes to train on (default 0,1)")
     p.add_argument("--resume", action="store_true",
@@ -192,7 +195,8 @@ def _train(args: argparse.Namespace) -> int:
     from emosim.cli.argtypes import preset_from_args
     from emosim.model.posterior import calibrate
     from emosim.model.train import StopOnSignals, train
-    preset = preset_from_args(args.preset, seed=args.seed, pb_init=args.pb_init, interval_prior=args.interval_prior)
+    preset = preset_from_args(args.preset, seed=args.seed, pb_init=args.pb_init, interval_prior=args.interval_prior,
+                              interval_stand_hand_weight=args.interval_stand_hand_weight)
     clips = _load_clips(args.data, args.behaviour, args.view, args.subject, args.takes)
     if args.mirror:  # a sad walk mirrored is a sad walk (Clip.mirrored); the Bandai study's --mirror
         clips = clips + [c.mirrored() for c in clips]

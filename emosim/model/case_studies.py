@@ -222,7 +222,9 @@ def case1_generation(out_dir: str | os.PathLike, preset: Preset | None = None, s
                                          if r["energy_last_second_ratio"] < 0.2]
         mids = midpoint_report(model, duration_s, out_fps=fps)
         # the same check on the data's own interval emotions: a pair the generator's blend fails, the net may too
-        truth = interval_truth_report(beh, subject=subject, duration_s=duration_s, fps=fps)["pairs"]
+        interval_truth_takes = tuple(range(10))
+        truth = interval_truth_report(beh, takes=interval_truth_takes, subject=subject, duration_s=duration_s,
+                                      fps=fps)["pairs"]
         for name, m in mids.items():
             m["data_interval_expected_ge2"] = truth[name]["expected_ge2"]
             m["data_interval_takes_between_ge2"] = truth[name]["takes_between_ge2"]
@@ -231,6 +233,11 @@ def case1_generation(out_dir: str | os.PathLike, preset: Preset | None = None, s
         entry["midpoints_between_ge2"] = int(sum(m["n_between"] >= 2 for m in mids.values()))
         entry["midpoints_failing"] = sorted(n for n, m in mids.items() if m["n_between"] < 2)
         entry["data_interval_failing"] = sorted(n for n, t in truth.items() if not t["expected_ge2"])
+        # per take: the pairs whose true interval fails on at least one of the data's takes
+        n_takes = len(interval_truth_takes)
+        entry["data_interval_failing_takes"] = sorted(n for n, t in truth.items() if t["takes_between_ge2"] < n_takes)
+        entry["midpoints_failing_where_data_passes"] = sorted(
+            n for n in entry["midpoints_failing"] if n not in entry["data_interval_failing_takes"])
         entry["round_trip"] = round_trip_report(model, seconds=duration_s)
         if test_takes:
             unseen = [synth_clip(e, beh, subject=subject, take=k, duration_s=duration_s, fps=fps)

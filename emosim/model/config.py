@@ -17,7 +17,7 @@ seconds to a minute on 2 cores:
 * input noise (0.3 std, normalised units) and a closed-loop schedule
   (alpha 0 -> 0.8 over epochs 50-450);
 * the interval prior (`interval_prior` 100, `interval_cap` 2,
-  `interval_decay` 0.97; see `TrainConfig`);
+  `interval_decay` 0.97, `interval_stand_hand_weight` 20; see `TrainConfig`);
 * recognition with the same closed-loop mix as the end of training (alpha
   0.8), rate gamma = 1e-3, stop threshold 1e-4 for 100 iterations, warm
   start from the trained PB with the lowest error.
@@ -130,6 +130,14 @@ class TrainConfig:
             closed-loop rollouts the exact gradient's norm jumped by two
             orders of magnitude between epochs and the prior's cost did not
             fall; damped, it does.
+        interval_stand_hand_weight: in a standing network's prior (behaviour
+            "stand": Case 1 stands, the Case 2 upper bodies), the std term
+            counts this many times over for the forearms, hands and hand tips
+            (1 = like every feature; walks always 1). The check the prior
+            serves reads arm swing off the hands, and a stand's hands move
+            little in normalised units, so evenly weighted their excess swing
+            at a midpoint hid in the sum. On walks the same weight cost Bandai
+            recognition (docs/experiments.md).
         seed: seed of the weight init (and of the input noise).
     """
 
@@ -159,6 +167,7 @@ class TrainConfig:
     interval_skip: int = 30
     interval_cap: float = 1.0
     interval_decay: float = 1.0
+    interval_stand_hand_weight: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -167,6 +176,7 @@ class TrainConfig:
         check_range("interval_decay", self.interval_decay, gt=0, le=1)
         for name in ("interval_prior", "interval_cap", "pb_noise", "pb_repel", "input_noise"):
             check_range(name, getattr(self, name), ge=0)
+        check_range("interval_stand_hand_weight", self.interval_stand_hand_weight, gt=0)
         check_range("alpha_max", self.alpha_max, ge=0, le=1)
         if not (0 <= self.interval_skip < self.interval_frames - 2):
             raise ConfigError(f"interval_skip={self.interval_skip}, interval_frames={self.interval_frames}: "
@@ -285,7 +295,7 @@ def fast() -> Preset:
                           pb_per="emotion", m_gamma=0.001, pb_init="features", pb_init_radius=4.0,
                           pb_repel=0.3, alpha_max=0.8, alpha_start=50,
                           alpha_ramp=400, input_noise=0.3, interval_prior=100.0, interval_cap=2.0,
-                          interval_decay=0.97),
+                          interval_decay=0.97, interval_stand_hand_weight=20.0),
         recognition=RecognitionConfig(gamma=1e-3, window=150, burn_in=0, threshold=1e-4, patience=100,
                                       max_iterations=600, init="best", alpha=0.8, stream_window=60,
                                       stream_iterations=1),

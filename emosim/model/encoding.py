@@ -51,7 +51,7 @@ from typing import Sequence
 
 import numpy as np
 
-from emosim.constants import DEFAULT_FPS, FOOT_INDICES, JOINT_INDEX, NUM_JOINTS, UPPER_BODY_INDICES, VIEWS
+from emosim.constants import DEFAULT_FPS, FOOT_INDICES, JOINT_INDEX, NUM_JOINTS, UPPER_BODY_INDICES, VIEWS, view_index
 from emosim.contact import keypoint_contacts
 from emosim.data.clip import Clip
 from emosim.data.metrics import STANCE_HEIGHT_TOL_M, STANCE_SPEED_TOL_MPS, stance_contacts
@@ -60,7 +60,7 @@ from emosim.errors import ConfigError, DataError, ShapeError
 from emosim.geometry import rotation_2d
 
 __all__ = ["Encoder", "raw_features", "features_to_positions", "root_start", "feature_dim", "root_index", "ROOT_MODES",
-           "N_CONTACTS"]
+           "N_CONTACTS", "pose_feature_indices"]
 
 #: How the root's horizontal motion is encoded: per-frame velocities, or offsets from frame 0.
 ROOT_MODES: tuple[str, ...] = ("velocity", "offset")
@@ -90,6 +90,26 @@ def _n_joints(view: str) -> int:
 def feature_dim(view: str, contacts: bool = False) -> int:
     """Feature size D: 3 (J - 1) pose + 1 height + 2 velocity + 1 yaw rate (79 full, 28 upper), + 4 contacts."""
     return 3 * (_n_joints(view) - 1) + 4 + (N_CONTACTS if contacts else 0)
+
+
+def pose_feature_indices(view: str, joints: Sequence[str]) -> np.ndarray:
+    """Feature indices (x, y, z each) of the root-relative pose of `joints` of a view that has them.
+
+    A joint the view lacks (a hand tip in the 9-joint upper body) is left out;
+    the root itself has no pose features.
+    """
+    r = root_index(view)
+    out = []
+    for name in joints:
+        try:
+            j = view_index(view, name)
+        except KeyError:
+            continue
+        if j == r:
+            continue
+        k = j if j < r else j - 1
+        out.extend((3 * k, 3 * k + 1, 3 * k + 2))
+    return np.array(sorted(out), dtype=int)
 
 
 def root_start(clip: Clip) -> tuple[float, float, float]:

@@ -35,7 +35,7 @@ from emosim.data.clip import Clip
 from emosim.data.skeleton import bone_lengths
 from emosim.errors import DataError, ModelError
 from emosim.model.config import Preset, TrainConfig
-from emosim.model.encoding import Encoder
+from emosim.model.encoding import Encoder, pose_feature_indices
 from emosim.model.rnnpb import PARAM_NAMES, RNNPB, rho_from_pb
 from emosim.model.trained import TrainedRNNPB, torch_dtype
 from emosim.model.windows import fit_noise, prepare_batch
@@ -218,8 +218,22 @@ def _emotion_stats(x: torch.Tensor, lengths: torch.Tensor, emotion_of: np.ndarra
     return np.stack(mu), np.stack(sd)
 
 
+#: Joints whose pose features a standing network's interval prior weights by `TrainConfig.interval_stand_hand_weight`.
+HAND_JOINTS: tuple[str, ...] = ("RightForearm", "RightHand", "RightHandTip", "LeftForearm", "LeftHand", "LeftHandTip")
+
+
+def interval_std_weight(encoder: Encoder, behaviour: str | None, tc: TrainConfig) -> np.ndarray:
+    """Per-feature weights of the interval prior's std term: `tc.interval_stand_hand_weight` on a
+    standing network's forearms, hands and hand tips (HAND_JOINTS), 1 elsewhere and for every other behaviour."""
+    w = np.ones(encoder.dim)
+    if behaviour == "stand":
+        w[pose_feature_indices(encoder.view, HAND_JOINTS)] = tc.interval_stand_hand_weight
+    return w
+
+
 def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndarray, sd: np.ndarray,
-                         tc: TrainConfig, gen: torch.Generator) -> tuple[float, dict[str, torch.Tensor]]:
+                         tc: TrainConfig, gen: torch.Generator, std_weight: np.ndarray | None = None
+                         ) -> tuple[float, dict[str, torch.Tensor]]:
     """The interval prior's cost and weight gradients: closed-loop statistics blend along PB space.
 
     For every pair of emotions (i, j), the PB at a random fraction
@@ -230,7 +244,10 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
     rollout's per-feature mean and std over time are pulled towards the same
     blend of the two emotions' training means and stds:
 
-        C = interval_prior / 2 * sum_rollouts sum_d (mean_d - mu*_d)^2 + (std_d - sd*_d)^2
+        C = interval_prior / 2 * sum_rollouts sum_d (mean_d - mu*_d)^2 + w_d (std_d - sd*_d)^2
+
+    with w_d = `std_weight[d]` (1 when it is None; `train` gives a standing
+    network's forearms, hands and hand tips `tc.interval_stand_hand_weight`).
 
     In normalised features the time mean of the root velocity is the walking
     speed, the mean pose holds the head pitch, and the hands' std is their
@@ -246,6 +263,7 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
         mu, sd: (E, D) each emotion's feature means and stds over time.
         tc: the training settings (interval_prior, interval_frames, interval_skip, interval_decay).
         gen: the generator of the fractions s.
+        std_weight: (D,) weights of the std term per feature, or None for all 1.
     Returns:
         (cost, gradients by weight name); (0.0, {}) with fewer than two emotions.
     """
@@ -263,6 +281,7 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
     xm = torch.from_numpy(xm).to(net.dtype)
     mu_t, sd_t = (1 - w) * mu[i] + w * mu[j], (1 - w) * sd[i] + w * sd[j]
     skip = tc.interval_skip
+    std_weight = np.ones(x0.shape[1]) if std_weight is None else np.asarray(std_weight, dtype=float)
 
     def moments_cost(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per-rollout cost and dC/dY of the predictions Y (T - 1, rollouts, D)."""
@@ -270,9 +289,9 @@ def interval_prior_grads(net: RNNPB, pb: np.ndarray, x0: np.ndarray, mu: np.ndar
         n = seg.shape[0]
         mean = seg.mean(0)
         std = np.sqrt(((seg - mean) ** 2).mean(0) + 1e-12)  # smooth at 0: d std / d seg = (seg - mean) / (n std)
-        per = 0.5 * tc.interval_prior * ((mean - mu_t) ** 2 + (std - sd_t) ** 2).sum(1)
+        per = 0.5 * tc.interval_prior * ((mean - mu_t) ** 2 + std_weight * (std - sd_t) ** 2).sum(1)
         g = np.zeros_like(Y)
-        g[skip:] = tc.interval_prior * ((mean - mu_t) / n + (std - sd_t) * (seg - mean) / (n * std))
+        g[skip:] = tc.interval_prior * ((mean - mu_t) / n + std_weight * (std - sd_t) * (seg - mean) / (n * std))
         return per, g
 
     cost, grads, _, _ = net.loss_and_grads(xm, rho, 1.0, output_grad=moments_cost, bptt_decay=tc.interval_decay)
@@ -394,6 +413,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         emotion_of = np.array([emo_names.index(e) for e in emotions])
         emo_mu, emo_sd = _emotion_stats(x, lengths, emotion_of, len(emo_names))
         emo_x0 = np.stack([x[0, int(np.argmax(emotion_of == k))].double().numpy() for k in range(len(emo_names))])
+        std_weight = interval_std_weight(encoder, model.behaviour, tc)
     for epoch in it:
         alpha = tc.alpha(epoch)
         rho_in = rho_g[groups]
@@ -411,7 +431,7 @@ def train(clips: Sequence[Clip], preset: Preset, *, view: str | None = None, epo
         if tc.interval_prior > 0 and epoch >= tc.alpha_start:
             pb_rows = torch.sigmoid(rho_g[groups]).numpy()
             emo_pb = np.stack([pb_rows[emotion_of == k].mean(0) for k in range(len(emo_names))])
-            _, g_int = interval_prior_grads(net, emo_pb, emo_x0, emo_mu, emo_sd, tc, interval_gen)
+            _, g_int = interval_prior_grads(net, emo_pb, emo_x0, emo_mu, emo_sd, tc, interval_gen, std_weight=std_weight)
             if g_int and tc.interval_cap > 0:  # the prior may not outweigh the data
                 n_data = _grad_norm(grads)
                 n_int = _grad_norm(g_int)
