@@ -252,6 +252,18 @@ def test_interval_prior_hand_weight():
     assert paper().train.interval_stand_hand_weight == 1.0 and fast().train.interval_stand_hand_weight == 20.0
 
 
+def test_training_dict_keeps_networks_the_setting_does_not_change():
+    """Caches and kept folds match by training_dict: the stand hand weight counts for standing networks only."""
+    before = fast().to_dict()
+    del before["train"]["interval_stand_hand_weight"]  # a preset saved before the setting existed
+    old = Preset.from_dict(before)
+    assert old.train.interval_stand_hand_weight == 1.0
+    assert fast().training_dict("walk") == old.training_dict("walk") == before
+    assert fast().training_dict("stand") != old.training_dict("stand") == before
+    assert fast().training_dict("stand")["train"]["interval_stand_hand_weight"] == 20.0
+    assert fast().with_(interval_stand_hand_weight=1.0).training_dict("stand") == before
+
+
 @pytest.mark.slow
 def test_interval_prior_option():
     clips = _clips()

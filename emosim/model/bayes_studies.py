@@ -105,10 +105,10 @@ def stream_report(model: TrainedRNNPB | Sequence[TrainedRNNPB], clips: dict[str,
     """
     from emosim.model.ensemble import EnsembleFilter, as_ensemble
 
-    members = None if isinstance(model, TrainedRNNPB) else as_ensemble(model)
-    if members is not None:
-        model, pb_lag = members.members[0], False
-    run_filter = (lambda s: EnsembleFilter(members, config).run(s)) if members else (  # noqa: E731
+    ens = None if isinstance(model, TrainedRNNPB) else as_ensemble(model)
+    if ens is not None:
+        model, pb_lag = ens.members[0], False
+    run_filter = (lambda s: EnsembleFilter(ens, config).run(s)) if ens else (  # noqa: E731
         lambda s: BayesFilter(model, config).run(s))
     out, fps = [], model.encoder.fps
     kept = None
@@ -143,9 +143,9 @@ def stream_report(model: TrainedRNNPB | Sequence[TrainedRNNPB], clips: dict[str,
     median = lambda k: float(np.median(settled(k))) if (pb_lag or k == "map") and settled(k) else None  # noqa: E731
     return {"config": {"switch_rate_hz": config.switch_rate_hz, "window": config.window,
                        "emission_frames": config.emission_frames, "temperature": config.temperature},
-            "temperature": (EnsembleFilter(members, config).temperature if members
+            "temperature": (EnsembleFilter(ens, config).temperature if ens
                             else BayesFilter(model, config).temperature),
-            "member_temperatures": ([BayesFilter(m, config).temperature for m in members.members] if members
+            "member_temperatures": ([BayesFilter(m, config).temperature for m in ens.members] if ens
                                     else None),
             "pairs": out, "n_pairs": len(out),
             "map_within": count("map", "within"), "pb_nearest_within": count("pb_nearest", "within"),
@@ -341,8 +341,7 @@ def bandai_ensemble(reports: Sequence[dict]) -> dict:
         members = [float(np.mean(t.argmax(1) == y)) for t in tempered]
         subsets = {}
         for size in range(2, len(tempered)):
-            accs = [float(np.mean(bayes(ensemble_log_likelihood([tempered[k] for k in sub]),
-                                        np.zeros(len(EMOTIONS))).argmax(1) == y))
+            accs = [float(np.mean(bayes(ensemble_log_likelihood([tempered[k] for k in sub]), flat).argmax(1) == y))
                     for sub in itertools.combinations(range(len(tempered)), size)]
             subsets[str(size)] = {"accuracy": accs, "mean": float(np.mean(accs)), "min": float(np.min(accs))}
         labels = [EMOTIONS[i] for i in post.argmax(1)]
@@ -361,7 +360,7 @@ def _trained(clips: Sequence[Clip], preset: Preset, view: str, progress: bool,
     key = [[c.emotion, int(c.take), str(c.subject)] for c in clips]
     if cache is not None and cache.is_file():
         model, _ = load_checkpoint(cache)
-        same = (model.preset.to_dict() == preset.to_dict()
+        same = (model.preset.training_dict(model.behaviour) == preset.training_dict(model.behaviour)
                 and [[e, int(t), str(s)] for e, t, s in zip(model.emotions, model.takes, model.subjects)] == key)
         if same:
             return model, None
@@ -463,7 +462,7 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
 
     plan = ([(held, {held}) for held in contents] if holdout == "content"
             else [(f"{k}:{e}", {(k, e)}) for k, e in clips])
-    settings = {"seed": seed, "mirror": mirror, "holdout": holdout, "preset": preset.to_dict(),
+    settings = {"seed": seed, "mirror": mirror, "holdout": holdout, "preset": preset.training_dict(next(iter(clips.values())).behaviour),
                 "student_dof": student_dof, "nested": nested}
     folds, new = [], 0
     for tag, held in plan:
@@ -516,14 +515,19 @@ def bandai_study(data_dir: str | os.PathLike, seed: int = 0, preset: Preset | No
             "student_t": _cross_fit_student(folds, student_dof) if student_dof is not None else None, "folds": folds}
 
 
+def _cross_fitted_temperatures(folds: list[dict], raw) -> list[float]:
+    """Per fold, the temperature fitted on the other folds' held-out takes; `raw(fold)` gives a fold's log-likelihoods."""
+    out = []
+    for h in range(len(folds)):
+        others = [g for k, g in enumerate(folds) if k != h]
+        out.append(fit_temperature(np.concatenate([raw(g) for g in others]), np.concatenate([g["y"] for g in others])))
+    return out
+
+
 def _cross_fit_student(folds: list[dict], dof: float) -> dict:
     """The Student-t centroid scores, each fold's temperature fitted on the other folds' held-out takes."""
-    posts = []
-    for h, f in enumerate(folds):
-        others = [g for k, g in enumerate(folds) if k != h]
-        t = fit_temperature(np.concatenate([g["raw_log_likelihood_student"] for g in others]),
-                            np.concatenate([g["y"] for g in others]))
-        posts.append(bayes(np.asarray(f["raw_log_likelihood_student"]) / t, np.zeros(len(EMOTIONS))))
+    temps = _cross_fitted_temperatures(folds, lambda g: g["raw_log_likelihood_student"])
+    posts = [bayes(np.asarray(f["raw_log_likelihood_student"]) / t, np.zeros(len(EMOTIONS))) for f, t in zip(folds, temps)]
     y = np.concatenate([f["y"] for f in folds])
     p = np.concatenate(posts)
     return {"dof": dof, **score_posteriors(p, y), "labels": [EMOTIONS[i] for i in p.argmax(1)]}
@@ -564,23 +568,19 @@ def _pool_nested(folds: list[dict]) -> dict:
 
 def _cross_fitted_log_likelihood(folds: list[dict], mode: str) -> list[np.ndarray]:
     """Each fold's raw log-likelihoods in `mode` over the temperature fitted on the other folds' held-out takes."""
-    out = []
-    for h, f in enumerate(folds):
-        others = [g for k, g in enumerate(folds) if k != h]
-        t = fit_temperature(np.concatenate([g["raw_log_likelihood"][mode] for g in others]),
-                            np.concatenate([g["y"] for g in others]))
-        out.append(np.asarray(f["raw_log_likelihood"][mode]) / t)
-    return out
+    temps = _cross_fitted_temperatures(folds, lambda g: g["raw_log_likelihood"][mode])
+    return [np.asarray(f["raw_log_likelihood"][mode]) / t for f, t in zip(folds, temps)]
 
 
 def _cross_fit(folds: list[dict]) -> dict:
     """Each fold's temperature, scale and pb_mode fitted on the other folds' held-out predictions."""
     posts: dict[str, list[np.ndarray]] = {m: [] for m in (*PB_MODES, "baseline_distance_softmax", "kept")}
     temps, kept, checks = [], [], []
+    fitted = {m: _cross_fitted_temperatures(folds, lambda g, m=m: g["raw_log_likelihood"][m]) for m in PB_MODES}
     for h, f in enumerate(folds):
         others = [g for k, g in enumerate(folds) if k != h]
         yo = np.concatenate([g["y"] for g in others])
-        t = {m: fit_temperature(np.concatenate([g["raw_log_likelihood"][m] for g in others]), yo) for m in PB_MODES}
+        t = {m: fitted[m][h] for m in PB_MODES}
         acc = {m: float(np.mean(np.concatenate([g["raw_log_likelihood"][m] for g in others]).argmax(1) == yo))
                for m in PB_MODES}
         keep = max(PB_MODES, key=lambda m: (acc[m], m == "centroid"))

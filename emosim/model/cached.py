@@ -55,7 +55,8 @@ def train_cached(clips: list[Clip], preset: Preset, view: str | None = None, use
     from emosim.model.checkpoint import load_checkpoint, save_checkpoint
     from emosim.model.train import train
 
-    key = cache_key("rnnpb", _TRAIN_CACHED_VERSION, clips_digest(clips), preset.to_dict(), view)
+    key = cache_key("rnnpb", _TRAIN_CACHED_VERSION, clips_digest(clips), preset.training_dict(clips[0].behaviour if clips else None),
+                    view)
     path = cache_dir("models") / f"{name}_{key}.pt"
     if use_cache and path.is_file():
         model, _ = load_checkpoint(path)
@@ -87,7 +88,7 @@ def synthetic_model(behaviour: str, view: str = "full", seed: int = 0, use_cache
 
     preset = get_preset("fast").with_(seed=seed)
     make = synth_kinect_clip if view == "upper" else synth_clip
-    key = cache_key("synthetic-model", _VERSION, behaviour, view, preset.to_dict(), SYNTHETIC_TRAIN_TAKES,
+    key = cache_key("synthetic-model", _VERSION, behaviour, view, preset.training_dict(behaviour), SYNTHETIC_TRAIN_TAKES,
                     SYNTHETIC_VALIDATION_TAKES)
     path = cache_dir("models") / f"synthetic_{behaviour}_{view}_{key}.pt"
     if use_cache and path.is_file():

@@ -252,6 +252,18 @@ class Preset:
         """Plain nested dict (for checkpoints and config.json)."""
         return dataclasses.asdict(self)
 
+    def training_dict(self, behaviour: str | None) -> dict:
+        """`to_dict()` less the settings that leave a `behaviour` network's training as it is without them.
+
+        What trained networks are cached and kept folds matched by: a walking network, or a
+        standing one at weight 1, trains the same whatever `interval_stand_hand_weight` says, so
+        the setting is left out, and a network trained before the setting existed still matches.
+        """
+        d = self.to_dict()
+        if behaviour != "stand" or self.train.interval_stand_hand_weight == 1.0:
+            del d["train"]["interval_stand_hand_weight"]
+        return d
+
     @classmethod
     def from_dict(cls, d: dict) -> "Preset":
         """Inverse of `to_dict`, reading older presets too.
