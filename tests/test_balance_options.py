@@ -294,6 +294,38 @@ def test_option_ranges_are_checked():
             BalanceConfig(**bad)
 
 
+def test_balance_settings_from_key_value_texts():
+    from emosim.errors import ConfigError
+    from emosim.sim.balance import parse_balance_settings
+
+    assert parse_balance_settings([" mu = 0.9", "com_plan=off", "bridge_flight=YES", "control_hz=250"]) == {
+        "mu": 0.9, "com_plan": False, "bridge_flight": True, "control_hz": 250.0}
+    config = BalanceConfig.from_settings(["com_margin_m=0.03"])
+    assert config == BalanceConfig().replace(com_margin_m=0.03)
+    assert BalanceConfig.from_settings([]) == BalanceConfig()
+    for text, words in (("mu", ["'mu'", "KEY=VALUE"]), ("mux=0.9", ["'mux'", "did you mean mu"]),
+                        ("mu=abc", ["'mu=abc'", "finite number", "default 0.7"]), ("mu=-1", ["'mu=-1'", ">= 0"]),
+                        ("mu=inf", ["'mu=inf'", "finite"]), ("com_plan=2", ["'com_plan=2'", "true or false"]),
+                        ("=1", ["KEY=VALUE"])):
+        with pytest.raises(ConfigError) as err:
+            parse_balance_settings([text], where="--balance")
+        assert all(w in str(err.value) for w in ["--balance", *words]), str(err.value)
+    with pytest.raises(ConfigError, match="set twice"):
+        parse_balance_settings(["mu=0.9", "mu=0.8"])
+    with pytest.raises(ConfigError, match=r"--balance: BalanceConfig.mu = 3.0"):  # the config's own checks, named
+        BalanceConfig.from_settings(["mu=3"])
+
+
+def test_the_control_rate_must_divide_the_physics_rate():
+    from emosim.errors import ConfigError
+    from emosim.sim.balance.config import control_substeps
+
+    assert [control_substeps(hz, 0.002) for hz in (500, 250, 125)] == [1, 2, 4]
+    for hz in (1000, 300):  # once rounded silently to 500 and 250 Hz
+        with pytest.raises(ConfigError, match=rf"control_hz = {hz}: the physics steps at 500 Hz"):
+            control_substeps(hz, 0.002)
+
+
 def test_capture_point_stepping_moves_the_landing_foot_toward_the_predicted_capture_point(motor):
     frames = 60
     contacts, kw = _left_foot_in_the_air_schedule(motor, frames)

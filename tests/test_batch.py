@@ -372,3 +372,23 @@ def test_pipeline_config_search_runs_in_balance_and_keeps_old_keys():
     assert isinstance(searched.report_config().track.search, SearchConfig)
     with pytest.raises(ConfigError, match="search"):
         PipelineConfig(modes=("pd",), search=True)
+
+
+def test_pipeline_config_balance_settings_reach_the_controller_and_key_the_items():
+    from emosim.batch import PipelineConfig
+    from emosim.errors import ConfigError
+
+    plain = PipelineConfig()
+    tuned = PipelineConfig(balance={"mu": 0.9, "com_plan": False})
+    assert "balance" not in plain.to_dict()  # items keyed before the option existed keep their keys
+    assert tuned.to_dict()["balance"] == {"com_plan": False, "mu": 0.9}
+    assert PipelineConfig.from_dict(tuned.to_dict()) == tuned
+    # The same settings in another order are the same items.
+    assert PipelineConfig(balance=(("mu", 0.9), ("com_plan", False))) == tuned
+    balance = tuned.report_config().track.balance
+    assert (balance.mu, balance.com_plan, balance.com_margin_m) == (0.9, False, 0.02)
+    assert plain.report_config().track.balance.mu == 0.7
+    with pytest.raises(ConfigError, match="modes"):
+        PipelineConfig(modes=("pd",), balance={"mu": 0.9})
+    with pytest.raises(ConfigError, match="mux"):
+        PipelineConfig(balance={"mux": 0.9}).report_config()

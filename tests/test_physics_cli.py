@@ -39,6 +39,21 @@ def test_track_search_flag_reports_what_it_searched_and_needs_balance(short_refe
     assert "--search" in capsys.readouterr().err
 
 
+def test_balance_settings_reach_the_controller_and_are_checked(short_reference_path, capsys):
+    assert main(["track", str(short_reference_path), "--json"]) == 0
+    default = json.loads(capsys.readouterr().out)
+    # Without posture feedback the stand still stands, but tracks its joints otherwise.
+    assert main(["track", str(short_reference_path), "--json", "--balance", "joint_kp=0", "--balance", "joint_kd=0"]) == 0
+    loose = json.loads(capsys.readouterr().out)
+    assert loose["mode"] == "balance" and loose["mpjpe_root_relative_mm"] != default["mpjpe_root_relative_mm"]
+    assert main(["track", str(short_reference_path), "--balance", "mux=0.9"]) == 2
+    assert "did you mean mu" in capsys.readouterr().err
+    assert main(["track", str(short_reference_path), "--mode", "pd", "--balance", "mu=0.9"]) == 2
+    assert "--balance" in capsys.readouterr().err
+    assert main(["evaluate", str(short_reference_path), "--modes", "pd", "--balance", "mu=0.9"]) == 2
+    assert "--balance" in capsys.readouterr().err
+
+
 def test_evaluate_side_by_side(short_reference_path, tmp_path, capsys):
     clip_path = short_reference_path.parent / "pride_stand.npz"
     args = ["evaluate", str(short_reference_path), str(clip_path), "--modes", "pd", "--no-self-collision",

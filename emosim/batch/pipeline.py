@@ -29,6 +29,8 @@ class PipelineConfig:
         self_collision: the self-collision probe.
         retarget: "default" (`RetargetConfig()`, as `emosim evaluate`) or "fast" (preview quality).
         search: the balance mode runs with the correction search (`emosim.sim.search`, defaults).
+        balance: settings of the balance controller that differ from `BalanceConfig`'s defaults,
+            as (field, value) pairs (`emosim batch --balance KEY=VALUE`); a dict is accepted.
     """
 
     modes: tuple[str, ...] = ("balance", "pd", "assist")
@@ -36,9 +38,14 @@ class PipelineConfig:
     self_collision: bool = True
     retarget: str = "default"
     search: bool = False
+    balance: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "modes", tuple(self.modes))
+        pairs = self.balance.items() if isinstance(self.balance, dict) else self.balance
+        object.__setattr__(self, "balance", tuple(sorted((str(k), v) for k, v in pairs)))
+        if self.balance and "balance" not in self.modes:
+            raise ConfigError(f"balance settings {dict(self.balance)}: they set the balance controller; modes are {self.modes}")
         if self.retarget not in RETARGET_CHOICES:
             raise ConfigError(f"retarget {self.retarget!r}: expected one of {', '.join(RETARGET_CHOICES)}")
         if self.search and "balance" not in self.modes:
@@ -51,7 +58,13 @@ class PipelineConfig:
         from emosim.sim import TrackConfig
         from emosim.sim.search import SearchConfig
 
-        track = TrackConfig(mode="balance", search=SearchConfig()) if self.search else TrackConfig()
+        from emosim.sim.balance import BalanceConfig
+
+        try:
+            balance = BalanceConfig(**dict(self.balance))
+        except TypeError as err:  # an unknown field, e.g. in a hand-edited payload
+            raise ConfigError(f"balance settings {dict(self.balance)}: {err}") from None
+        track = TrackConfig(mode="balance", search=SearchConfig() if self.search else None, balance=balance)
         return ReportConfig(modes=self.modes, self_collision=self.self_collision, feasibility=self.feasibility, track=track)
 
     def retarget_config(self):
@@ -61,11 +74,13 @@ class PipelineConfig:
         return RetargetConfig.fast() if self.retarget == "fast" else RetargetConfig()
 
     def to_dict(self) -> dict:
-        """JSON-able form (the `config` of every payload; `search` only when on, so the keys of
-        items made before it existed stay the same)."""
-        out = {**dataclasses.asdict(self), "modes": list(self.modes)}
+        """JSON-able form (the `config` of every payload; `search` only when on and `balance` only
+        when set, so the keys of items made before they existed stay the same)."""
+        out = {**dataclasses.asdict(self), "modes": list(self.modes), "balance": dict(self.balance)}
         if not self.search:
             del out["search"]
+        if not self.balance:
+            del out["balance"]
         return out
 
     @classmethod

@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the batch and sweep commands."""
     from emosim.batch.pipeline import RETARGET_CHOICES
     from emosim.batch.sweep import CASES
+    from emosim.cli.physics_cmd import balance_arg
 
     p = sub.add_parser("batch", help="retarget, track and report every clip of a folder or generation spec")
     p.add_argument("spec", type=Path,
@@ -43,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--search", action="store_true",
                    help="balance with the correction search (rewind at each failure, try corrections of the "
                         "controller's targets; slower where a motion fails)")
+    balance_arg(p)
     _add_backend_arguments(p)
     p.set_defaults(func=_batch)
 
@@ -99,9 +101,13 @@ def _batch(args: argparse.Namespace) -> int:
     from emosim.batch.pipeline import write_emotion_summary
     from emosim.batch.table import LEAD_COLUMNS
 
+    from emosim.sim.balance import BalanceConfig, parse_balance_settings
+
     kwargs = _backend_kwargs(args)
+    BalanceConfig.from_settings(args.balance or [])  # the whole config's checks, before any work
     config = PipelineConfig(modes=tuple(m for m in args.modes.split(",") if m), feasibility=not args.no_feasibility,
-                            self_collision=not args.no_self_collision, retarget=args.retarget, search=args.search)
+                            self_collision=not args.no_self_collision, retarget=args.retarget, search=args.search,
+                            balance=parse_balance_settings(args.balance or []))
     _warn_without_pyarrow()
     if args.spec.is_dir():
         items, shared = folder_items(args.spec, config.to_dict(), skip=[args.out]), None

@@ -11,7 +11,7 @@ from pathlib import Path
 from emosim.cli.argtypes import fps_arg
 from emosim.jsonout import to_json
 
-__all__ = ["register", "load_reference"]
+__all__ = ["register", "load_reference", "balance_arg"]
 
 
 def load_reference(path: Path, config=None):
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "servos only; assist: pd plus a measured pelvis wrench; kinematic: playback")
     p.add_argument("--out", type=Path, default=None, help="write the rollout arrays to this .npz")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
-    _search_arg(p)
+    _balance_options(p)
     p.set_defaults(func=_track)
 
     p = sub.add_parser("evaluate", help="physical plausibility report of one or more motions, side by side")
@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-self-collision", action="store_true", help="skip the self-collision probe")
     p.add_argument("--out", type=Path, default=None, help="also write REPORT.json and REPORT.md here (a folder)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a markdown table")
-    _search_arg(p)
+    _balance_options(p)
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("render", help="render a motion to .mp4 or .gif, headless (EGL)")
@@ -59,25 +59,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ghost", choices=("beside", "over", "none"), default="beside",
                    help="draw the 26-point skeleton beside or over the humanoid")
     p.add_argument("--caption", default=None, help="caption text (default: emotion, PB and mode)")
-    _search_arg(p)
+    _balance_options(p)
     p.set_defaults(func=_render)
 
 
-def _search_arg(p: argparse.ArgumentParser) -> None:
+def _balance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search", action="store_true",
                    help="balance only: at each failure rewind and search corrections of the controller's targets "
                         "(emosim.sim.search; slower, offline)")
+    balance_arg(p)
+
+
+def balance_arg(p: argparse.ArgumentParser) -> None:
+    """The repeatable --balance KEY=VALUE option: one BalanceConfig setting of the balance mode."""
+    p.add_argument("--balance", action="append", default=None, metavar="KEY=VALUE",
+                   help="balance only: one setting of the controller (a BalanceConfig field, e.g. --balance "
+                        "com_margin_m=0.03 or --balance com_plan=false; repeatable)")
 
 
 def _track_config(args: argparse.Namespace, mode: str, **changes):
-    """The TrackConfig of a command: `mode`, plus the search when --search was given."""
+    """The TrackConfig of a command: `mode`, plus the search when --search was given and the
+    controller's settings of --balance."""
     from emosim.errors import ConfigError
     from emosim.sim import TrackConfig
+    from emosim.sim.balance import BalanceConfig
     from emosim.sim.search import SearchConfig
 
     if args.search and mode != "balance":
         raise ConfigError(f"--search: corrections are searched over the balance controller; --mode is {mode!r}")
-    return TrackConfig(mode=mode, search=SearchConfig() if args.search else None, **changes)
+    settings = args.balance or []
+    if settings and mode != "balance":
+        raise ConfigError(f"--balance {args.balance[0]!r}: it sets the balance controller; --mode is {mode!r}")
+    return TrackConfig(mode=mode, search=SearchConfig() if args.search else None,
+                       balance=BalanceConfig.from_settings(settings), **changes)
 
 
 def _caption(reference, clip, mode: str) -> str:
@@ -122,8 +136,10 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"--modes {args.modes!r}: unknown {', '.join(bad)}; expected a comma list of {', '.join(PHYSICS_MODES)}")
     if args.search and "balance" not in modes:
         raise ConfigError(f"--search: corrections are searched over the balance controller; --modes is {args.modes!r}")
+    if args.balance and "balance" not in modes:
+        raise ConfigError(f"--balance {args.balance[0]!r}: it sets the balance controller; --modes is {args.modes!r}")
     config = ReportConfig(modes=modes, self_collision=not args.no_self_collision, feasibility=not args.no_feasibility)
-    if args.search:
+    if args.search or args.balance:
         config = dataclasses.replace(config, track=_track_config(args, "balance"))
     reports = []
     for path in progress(args.motions, desc="evaluating", unit="motion"):

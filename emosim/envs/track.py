@@ -15,6 +15,7 @@ from emosim.constants import EMOTIONS, JOINT_INDEX
 from emosim.envs.base import HumanoidEnvBase, fix_action
 from emosim.errors import ConfigError
 from emosim.sim.tracker import model_and_spec, reference_keypoints
+from emosim.sim.balance.config import control_substeps
 
 __all__ = ["RewardWeights", "TrackEnv", "resample_qpos"]
 
@@ -140,6 +141,7 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
 
             self.balance_config = balance_config if balance_config is not None else BalanceConfig()
             model = balance_model(spec)
+            control_substeps(self.balance_config.control_hz, model.opt.timestep)  # refused here, not at the first reset
             self._control_reference = ControlReference(model, qpos_ref, float(reference.fps),
                                                        getattr(reference, "contacts", None), self.balance_config)
             self._controller = None
@@ -226,7 +228,7 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
 
             self.data.qvel[:] = self._control_reference.qvel[self._control_reference.frame(self._t * self.control_dt)]
             self._controller = BalanceController(self.model, self._control_reference, self.balance_config)
-            self._substeps = max(1, int(round(1.0 / (self.balance_config.control_hz * self.model.opt.timestep))))
+            self._substeps = control_substeps(self.balance_config.control_hz, self.model.opt.timestep)
             self.data.ctrl[:] = 0.0
         else:
             self.data.ctrl[:] = self.qpos_ref[self._t, self._act_qadr]

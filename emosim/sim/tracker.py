@@ -337,12 +337,14 @@ class _Balance(_Physics):
 
     def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts=None):
         from emosim.sim.balance import BalanceController, ControlReference
+        from emosim.sim.balance.config import control_substeps
 
         super().__init__(model, qpos_ref, qvel_ref, fps, config)
         cfg = config.balance
+        substeps = control_substeps(cfg.control_hz, self.dt)
         self.reference = ControlReference(model, qpos_ref, fps, contacts, cfg)
         self.controller = BalanceController(model, self.reference, cfg)
-        self.substeps = max(1, int(round(1.0 / (cfg.control_hz * self.dt))))
+        self.substeps = substeps
 
     def initial_state(self) -> None:
         d = self.data

@@ -8,7 +8,7 @@ Pieces: `BalanceConfig` (gains, weights), `balance_model` (the motor-driven huma
 `BalanceController` (one QP per control step).
 """
 
-from emosim.sim.balance.config import PASSIVE_DAMPING, BalanceConfig
+from emosim.sim.balance.config import PASSIVE_DAMPING, BalanceConfig, parse_balance_settings
 from emosim.sim.balance.controller import BalanceController, pyramid_basis
 from emosim.sim.balance.model import balance_model, balance_spec, is_balance_model
 from emosim.sim.balance.reference import ControlReference
@@ -21,5 +21,6 @@ __all__ = [
     "balance_model",
     "balance_spec",
     "is_balance_model",
+    "parse_balance_settings",
     "pyramid_basis",
 ]

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import difflib
+import math
+from typing import Any, Sequence
 
 from emosim.errors import ConfigError
 
-__all__ = ["BalanceConfig", "PASSIVE_DAMPING"]
+__all__ = ["BalanceConfig", "PASSIVE_DAMPING", "control_substeps", "parse_balance_settings"]
 
 #: Passive joint damping (N m s/rad) of the motor-driven model variant, per joint group (the
 #: joint classes of assets/humanoid.xml). The stock model's damping (20-150 N m s/rad on the
@@ -28,7 +30,8 @@ class BalanceConfig:
     each task's squared residual is weighted (accelerations in m/s^2 or rad/s^2).
 
     Attributes:
-        control_hz: QP solves per second (torques are held between solves).
+        control_hz: QP solves per second (torques are held between solves); the physics rate divided
+            by a whole number (500, 250, ... Hz with the humanoid's 2 ms step; `control_substeps`).
         cutoff_hz: low-pass cut-off (2nd-order Butterworth, zero phase) of the reference before
             it is differentiated: retargeted mocap carries frame-to-frame jitter whose second
             differences reach hundreds of rad/s^2.
@@ -327,3 +330,63 @@ class BalanceConfig:
     def to_dict(self) -> dict[str, Any]:
         """The resolved settings, JSON-ready."""
         return dataclasses.asdict(self)
+
+    @classmethod
+    def from_settings(cls, items: Sequence[str], where: str = "--balance") -> "BalanceConfig":
+        """The defaults with `parse_balance_settings(items, where)` applied; a value the config
+        refuses (mu 3, say) is reported with `where` in front."""
+        changes = parse_balance_settings(items, where)
+        try:
+            return cls(**changes)
+        except ConfigError as err:
+            raise ConfigError(f"{where}: {err}") from None
+
+
+def control_substeps(control_hz: float, timestep_s: float) -> int:
+    """Physics steps per controller solve: 1 / (control_hz * timestep), which must be a whole number
+    (a rate above the physics', or between two of its divisors, would be rounded silently)."""
+    ratio = 1.0 / (float(control_hz) * float(timestep_s))
+    if ratio < 1.0 - 1e-6 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        rates = ", ".join(f"{1.0 / (k * timestep_s):g}" for k in range(1, 5))
+        raise ConfigError(f"BalanceConfig.control_hz = {control_hz:g}: the physics steps at {1.0 / timestep_s:g} Hz "
+                          f"(timestep {timestep_s:g} s) and the controller solves once every whole number of steps; "
+                          f"expected one of {rates}, ...")
+    return int(round(ratio))
+
+
+def parse_balance_settings(items: Sequence[str], where: str = "--balance") -> dict[str, float | bool]:
+    """{field: value} of `BalanceConfig` from "KEY=VALUE" texts (the CLI's repeatable --balance).
+
+    A number field takes a finite number >= 0, a switch true/false (also 1/0, on/off, yes/no).
+    An unknown key, a key given twice or a value of the wrong kind is a ConfigError naming `where`,
+    the text and what was expected.
+    """
+    fields = {f.name: f for f in dataclasses.fields(BalanceConfig)}
+    out: dict[str, float | bool] = {}
+    for item in items:
+        item = item if isinstance(item, str) else "".join(map(str, item))  # argparse reads `--balance=--` as []
+        key, sep, text = item.partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or not key:
+            raise ConfigError(f"{where} {item!r}: expected KEY=VALUE, e.g. {where} com_margin_m=0.03")
+        if key not in fields:
+            close = difflib.get_close_matches(key, list(fields), n=3)
+            hint = f"did you mean {', '.join(close)}?" if close else f"expected one of {', '.join(fields)}"
+            raise ConfigError(f"{where} {item!r}: {key!r} is not a BalanceConfig setting; {hint}")
+        if key in out:
+            raise ConfigError(f"{where} {item!r}: {key} is set twice")
+        default = fields[key].default
+        if fields[key].type == "bool":
+            word = text.lower()
+            if word not in ("true", "false", "1", "0", "on", "off", "yes", "no"):
+                raise ConfigError(f"{where} {item!r}: {key} is a switch; expected true or false (default {default})")
+            out[key] = word in ("true", "1", "on", "yes")
+            continue
+        try:
+            value = float(text) if len(text) < 64 else math.nan
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{where} {item!r}: {key} takes a finite number >= 0 (default {default})")
+        out[key] = value
+    return out
