@@ -131,6 +131,52 @@ def test_dcm_and_clipped_feedback_never_ask_for_a_centre_of_pressure_outside_the
         assert -0.011 < implied[name] < -0.002, name  # inside the feet, by about the margin
 
 
+def _plan_zmp_excess(motor, plan, fps, ldot, margin):
+    """Per frame, how far (m) the plan's whole ZMP (cart table + angular-momentum part) lies outside
+    the standing feet shrunk by `margin` (negative: inside)."""
+    from emosim.contact import convex_hull
+    from emosim.sim.balance.complan import halfplanes
+    from emosim.sim.balance.model import box_bottom_corners
+
+    data = _state(motor)
+    geoms, corners = box_bottom_corners(motor)
+    rot = data.geom_xmat[geoms].reshape(-1, 3, 3)
+    world = data.geom_xpos[geoms][:, None, :] + np.einsum("gij,gcj->gci", rot, corners)
+    A, b = halfplanes(convex_hull(world[..., :2].reshape(-1, 2)), margin)
+    acc = np.gradient(np.gradient(plan, 1.0 / fps, axis=0), 1.0 / fps, axis=0)
+    g = 9.81 + acc[:, 2]
+    zmp = plan[:, :2] - plan[:, 2:3] * acc[:, :2] / g[:, None] + np.column_stack([-ldot[:, 1], ldot[:, 0]]) / g[:, None]
+    return np.max(zmp @ A.T - b, axis=1)
+
+
+def test_the_com_plan_counts_the_references_angular_momentum_and_stays_nearest_when_infeasible(motor):
+    from emosim.sim.balance.complan import plan_com
+
+    fps, T = 120.0, 361
+    qpos = _standing(motor, T)
+    stance = np.ones((T, 4), dtype=bool)
+    data = _state(motor)
+    com = np.tile(data.subtree_com[1], (T, 1))  # a still stand, its centre of mass over the feet
+    # A constant pitching angular-momentum rate: it moves the ZMP 8 cm back, past the heels' margin.
+    ldot = np.zeros((T, 3))
+    ldot[:, 1] = 0.08 * 9.81
+    inner = slice(int(0.3 * fps), T - int(0.3 * fps))
+    point_mass = plan_com(motor, qpos, fps, stance, com)
+    np.testing.assert_allclose(point_mass, com, atol=1e-6)  # as a point mass the stand needs no change
+    assert _plan_zmp_excess(motor, com, fps, ldot, 0.02)[inner].max() > 0.01  # with the rate it is past the margin
+    plan = plan_com(motor, qpos, fps, stance, com, angmom_rate_per_kg=ldot)
+    assert _plan_zmp_excess(motor, plan, fps, ldot, 0.02)[inner].max() < 2e-3  # re-planned: inside again
+    assert plan[inner, 0].mean() > com[0, 0] + 0.005  # by moving the centre of mass forward
+    # A support shrunk to nothing (a 20 cm margin on a 27 cm wide pair of feet): no path holds it.
+    # Without the slack the window keeps the reference; with it, the path is the nearest to feasible.
+    kept = plan_com(motor, qpos, fps, stance, com, margin_m=0.2, angmom_rate_per_kg=ldot, w_slack=0.0)
+    np.testing.assert_allclose(kept, com, atol=1e-12)
+    nearest = plan_com(motor, qpos, fps, stance, com, margin_m=0.2, angmom_rate_per_kg=ldot)
+    assert np.isfinite(nearest).all() and np.abs(nearest - com).max() > 0.01
+    worst = lambda path: _plan_zmp_excess(motor, path, fps, ldot, 0.2)[inner].max()  # noqa: E731
+    assert worst(nearest) < worst(com) - 0.02
+
+
 @pytest.fixture(scope="module")
 def short_walk():
     import torch

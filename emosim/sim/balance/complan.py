@@ -9,8 +9,11 @@ of mass is re-planned on the cart-table model (Kajita et al. 2003): minimise
 p = c - z / (g + zdd) * cdd lying inside the support polygon of the scheduled foot boxes,
 shrunk by a margin; the vertical path first keeps zdd >= -min_fall * g while a foot is down
 (the floor cannot pull). Solved in overlapping windows by DAQP at a coarse rate and
-spline-interpolated. The angular-momentum part of the real centre of pressure is left to
-the whole-body QP.
+spline-interpolated. With the reference's rate of angular momentum about its centre of
+mass given, the ZMP held inside is the whole one, p = c - z cdd / (g + zdd) +
+(-Ldot_y, Ldot_x) / (m (g + zdd)): a reference that swings its arms or pitches its trunk moves
+its own ZMP by centimetres, which a point-mass plan would not see. A window with no feasible
+path gets the nearest one (a penalised slack on each frame's ZMP).
 """
 
 from __future__ import annotations
@@ -48,7 +51,7 @@ def _second_difference(n: int, dt: float) -> np.ndarray:
     return D / dt**2
 
 
-def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smooth, w_anchor):
+def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smooth, w_anchor, ldot_m=None, w_slack=0.0):
     """One window: vertical path, then the horizontal path under the ZMP rows. Returns (n, 3) or None."""
     import daqp
 
@@ -68,8 +71,11 @@ def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smo
             z = c_ref[:, 2].copy()
     else:
         z = c_ref[:, 2].copy()
-    h = z / np.maximum(_G + D @ z, 0.2 * _G)  # cart-table height z / (g + zdd)
+    gz = np.maximum(_G + D @ z, 0.2 * _G)
+    h = z / gz  # cart-table height z / (g + zdd)
     P = np.eye(n) - h[:, None] * D  # ZMP of each frame, per axis
+    # The reference's own angular-momentum rate moves its ZMP by (-Ldot_y, Ldot_x) / (m (g + zdd)).
+    shift = np.zeros((n, 2)) if ldot_m is None else np.column_stack([-ldot_m[:, 1], ldot_m[:, 0]]) / gz[:, None]
     H2 = np.zeros((2 * n, 2 * n))
     f2 = np.zeros(2 * n)
     for ax in range(2):
@@ -78,7 +84,7 @@ def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smo
         f2[sl] = -c_ref[:, ax]
         H2[ax * n + np.arange(na), ax * n + np.arange(na)] += w_anchor
         f2[ax * n:ax * n + na] -= w_anchor * anchor[:, ax]
-    A_rows, upper = [], []
+    A_rows, upper, row_frame = [], [], []
     for k in range(1, n - 1):
         if polys[k] is None:
             continue
@@ -88,10 +94,30 @@ def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smo
             r[:n] = a[0] * P[k]
             r[n:] = a[1] * P[k]
             A_rows.append(r)
-            upper.append(bound)
+            upper.append(bound - a @ shift[k])
+            row_frame.append(k)
     if not A_rows:
         return np.column_stack([c_ref[:, 0], c_ref[:, 1], z])
-    xy, _, flag, _ = daqp.solve(H2, f2, np.array(A_rows), np.array(upper), np.full(len(upper), -_INF))
+    A_zmp, upper = np.array(A_rows), np.array(upper)
+    xy, _, flag, _ = daqp.solve(H2, f2, A_zmp, upper, np.full(len(upper), -_INF))
+    if (flag != 1 or not np.all(np.isfinite(xy))) and w_slack > 0:
+        # No path keeps every ZMP inside: let each frame's ZMP out by a slack s_k >= 0 that costs
+        # w_slack s_k^2, so the path is the nearest to feasible instead of none.
+        frames = sorted(set(row_frame))
+        col = {k: 2 * n + i for i, k in enumerate(frames)}
+        ns = len(frames)
+        H3 = np.zeros((2 * n + ns, 2 * n + ns))
+        H3[:2 * n, :2 * n] = H2
+        H3[2 * n:, 2 * n:] = w_slack * np.eye(ns)
+        f3 = np.concatenate([f2, np.zeros(ns)])
+        A3 = np.zeros((len(upper) + ns, 2 * n + ns))
+        A3[:len(upper), :2 * n] = A_zmp
+        A3[np.arange(len(upper)), [col[k] for k in row_frame]] = -1.0
+        A3[len(upper) + np.arange(ns), 2 * n + np.arange(ns)] = 1.0
+        up3 = np.concatenate([upper, np.full(ns, _INF)])
+        lo3 = np.concatenate([np.full(len(upper), -_INF), np.zeros(ns)])
+        sol, _, flag, _ = daqp.solve(H3, f3, A3, up3, lo3)
+        xy = sol[:2 * n] if sol is not None else sol
     if flag != 1 or not np.all(np.isfinite(xy)):
         return None
     return np.column_stack([xy[:n], xy[n:], z])
@@ -99,7 +125,8 @@ def _solve_window(c_ref, anchor, polys, supported, dt, margin_m, min_fall, w_smo
 
 def plan_com(model, qpos: np.ndarray, fps: float, stance: np.ndarray, com: np.ndarray, margin_m: float = 0.02,
              rate_hz: float = 30.0, window_s: float = 4.0, overlap_s: float = 1.0, min_fall: float = 0.8,
-             w_smooth: float = 1e-6, w_anchor: float = 1e3) -> np.ndarray:
+             w_smooth: float = 1e-6, w_anchor: float = 1e3, angmom_rate_per_kg: np.ndarray | None = None,
+             w_slack: float = 1e4) -> np.ndarray:
     """(T, 3) planned centre of mass for a reference (qpos (T, nq) at fps, its schedule and COM).
 
     Args:
@@ -112,7 +139,13 @@ def plan_com(model, qpos: np.ndarray, fps: float, stance: np.ndarray, com: np.nd
         min_fall: the planned path never accelerates down faster than this fraction of g.
         w_smooth: weight of the path's second differences (m/s^2)^2 against m^2 of deviation.
         w_anchor: weight holding each window's first frames on the previous window's path.
-    Frames whose window has no feasible path keep the reference.
+        angmom_rate_per_kg: (T, 3) the reference's rate of angular momentum about its centre of mass
+            per unit mass (m^2/s^2): the ZMP held in the support is then the whole one,
+            p = c - z cdd / (g + zdd) + (-Ldot_y, Ldot_x) / (m (g + zdd)); None: the cart-table part only.
+        w_slack: where no path of a window keeps every ZMP inside, each frame's ZMP may leave by a
+            slack that costs w_slack per m^2, so the window gets the nearest path to feasible (0: the
+            window keeps the reference).
+    Frames whose window has no path at all (the solver fails) keep the reference.
     """
     import mujoco
     from scipy.interpolate import CubicSpline
@@ -135,6 +168,7 @@ def plan_com(model, qpos: np.ndarray, fps: float, stance: np.ndarray, com: np.nd
         polys.append(hull if hull is not None and len(hull) >= 3 else None)
     supported = np.array([p is not None for p in polys])
     c_ref = com[frames]
+    ldot = None if angmom_rate_per_kg is None else np.asarray(angmom_rate_per_kg)[frames]
     dt = duration / (n - 1)
     plan = c_ref.copy()
     win = max(int(round(window_s * rate_hz)), 8)
@@ -144,7 +178,7 @@ def plan_com(model, qpos: np.ndarray, fps: float, stance: np.ndarray, com: np.nd
         stop = min(start + win, n)
         anchor = plan[start:start + 2] if start > 0 else c_ref[:2]
         sol = _solve_window(c_ref[start:stop], anchor, polys[start:stop], supported[start:stop], dt, margin_m,
-                            min_fall, w_smooth, w_anchor)
+                            min_fall, w_smooth, w_anchor, None if ldot is None else ldot[start:stop], w_slack)
         if sol is not None:
             plan[start:stop] = sol
         if stop == n:

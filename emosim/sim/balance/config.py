@@ -60,6 +60,15 @@ class BalanceConfig:
         com_plan: track a re-planned centre of mass whose zero-moment point stays inside the
             scheduled support shrunk by `com_margin_m` (emosim.sim.balance.complan) instead of
             the reference's own, which may ask for a centre of pressure at the sole's edge.
+        com_plan_angmom: the plan's zero-moment point includes the reference's own rate of
+            angular momentum about its centre of mass, (-Ldot_y, Ldot_x) / (m (g + zdd)), not only the
+            cart-table part; off, the plan reads the reference as a point mass. On four Bandai walks
+            (left sad, back happy, back tired, forwards normal) that part of the ZMP is 2-10 cm on
+            average per axis and up to 39 cm: more than the 2 cm margin.
+            Measured on the 28 Bandai walks, controller alone: 20 within the bounds (17 off): left
+            tired, right sad and forwards proud complete; none is lost. Alone, without the plan's
+            slack fallback (complan's w_slack), left happy's first window had no feasible path,
+            kept the reference's own centre of mass and fell: 19. The 36 synthetic clips: 36 either way.
         swing_kp, swing_kd, w_swing: swing foot position and orientation.
         w_stance_orient: stance foot orientation (kept flat when the reference foot is flat;
             rolls with it at heel and toe off).
@@ -254,6 +263,7 @@ class BalanceConfig:
     com_follows_feet: float = 0.0
     com_follow_tau_s: float = 0.1
     com_plan: bool = True
+    com_plan_angmom: bool = True
     com_margin_m: float = 0.02
     swing_kp: float = 200.0
     swing_kd: float = 28.0

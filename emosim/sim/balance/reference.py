@@ -199,7 +199,12 @@ class ControlReference:
         if config.com_plan:
             from emosim.sim.balance.complan import plan_com
 
-            self.com = plan_com(model, self.qpos, self.fps, self.stance, self.com_reference, margin_m=config.com_margin_m)
+            ldot = None
+            if config.com_plan_angmom:
+                mass = float(model.body_subtreemass[ids[HUMANOID_ROOT_BODY]])
+                ldot = np.gradient(self.angmom, dt, axis=0) / mass
+            self.com = plan_com(model, self.qpos, self.fps, self.stance, self.com_reference, margin_m=config.com_margin_m,
+                                angmom_rate_per_kg=ldot)
             self.com_vel = np.gradient(self.com, dt, axis=0)
             self.com_acc = np.gradient(self.com_vel, dt, axis=0)
         self._pack()
