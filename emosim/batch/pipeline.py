@@ -62,7 +62,7 @@ class PipelineConfig:
 
         try:
             balance = BalanceConfig(**dict(self.balance))
-        except TypeError as err:  # an unknown field, e.g. in a hand-edited payload
+        except (TypeError, ConfigError) as err:  # an unknown field (a hand-edited payload) or a value out of range
             raise ConfigError(f"balance settings {dict(self.balance)}: {err}") from None
         track = TrackConfig(mode="balance", search=SearchConfig() if self.search else None, balance=balance)
         return ReportConfig(modes=self.modes, self_collision=self.self_collision, feasibility=self.feasibility, track=track)

@@ -101,10 +101,9 @@ def _batch(args: argparse.Namespace) -> int:
     from emosim.batch.pipeline import write_emotion_summary
     from emosim.batch.table import LEAD_COLUMNS
 
-    from emosim.sim.balance import BalanceConfig, parse_balance_settings
+    from emosim.sim.balance import parse_balance_settings
 
     kwargs = _backend_kwargs(args)
-    BalanceConfig.from_settings(args.balance or [])  # the whole config's checks, before any work
     config = PipelineConfig(modes=tuple(m for m in args.modes.split(",") if m), feasibility=not args.no_feasibility,
                             self_collision=not args.no_self_collision, retarget=args.retarget, search=args.search,
                             balance=parse_balance_settings(args.balance or []))

@@ -141,7 +141,7 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
 
             self.balance_config = balance_config if balance_config is not None else BalanceConfig()
             model = balance_model(spec)
-            control_substeps(self.balance_config.control_hz, model.opt.timestep)  # refused here, not at the first reset
+            self._substeps = control_substeps(self.balance_config.control_hz, model.opt.timestep)  # refused here, not at a reset
             self._control_reference = ControlReference(model, qpos_ref, float(reference.fps),
                                                        getattr(reference, "contacts", None), self.balance_config)
             self._controller = None
@@ -228,7 +228,6 @@ class TrackEnv(HumanoidEnvBase, gym.Env):
 
             self.data.qvel[:] = self._control_reference.qvel[self._control_reference.frame(self._t * self.control_dt)]
             self._controller = BalanceController(self.model, self._control_reference, self.balance_config)
-            self._substeps = control_substeps(self.balance_config.control_hz, self.model.opt.timestep)
             self.data.ctrl[:] = 0.0
         else:
             self.data.ctrl[:] = self.qpos_ref[self._t, self._act_qadr]
