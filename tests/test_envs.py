@@ -133,3 +133,12 @@ def test_balance_base_passes_the_checker_and_zero_action_is_the_controller_alone
     assert te or info["keypoint_error_m"] > 0.05
     with pytest.raises(ConfigError, match="base 'walk'"):
         TrackEnv(ref, base="walk")
+
+
+def test_balance_base_refuses_a_control_rate_the_physics_cannot_keep(qpos0):
+    from emosim.sim.balance import BalanceConfig
+
+    with pytest.raises(ConfigError, match="control_hz = 1000: the physics steps at 500 Hz"):
+        TrackEnv(_standing(qpos0, 60), base="balance", balance_config=BalanceConfig(control_hz=1000))
+    env = TrackEnv(_standing(qpos0, 60), base="balance", balance_config=BalanceConfig(control_hz=250))
+    assert env._substeps == 2
