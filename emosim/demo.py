@@ -231,7 +231,9 @@ def _outcome(roll) -> str:
     if roll.completed:
         return "completed"
     if roll.fell:
-        return f"fell at {roll.time_to_fall_s:.1f} s"
+        from emosim.sim.fall import fall_summary
+
+        return f"fell {fall_summary(roll)['fall_direction']} at {roll.time_to_fall_s:.1f} s"
     return roll.stop_reason
 
 

@@ -82,7 +82,7 @@ class PhysicsSummary:
 
     The first fields are `emosim.evaluate.rollout_summary`'s (what `emosim track --json`
     prints); then tracking quality, the feet in physics and the actuator effort;
-    `external_torque_*` only for assist.
+    `fall_*` only where it fell, `external_torque_*` only for assist.
     """
 
     mode: str
@@ -102,6 +102,11 @@ class PhysicsSummary:
     search_candidates: int = 0
     search_repairs: int = 0
     search_sim_s: float = 0.0
+    fall_direction: str | None = None
+    fall_direction_deg: float | None = None
+    fall_capture_point_outside_m: float | None = None
+    fall_onset_s: float | None = None
+    fall_support_at_onset: str | None = None
     accel_error_mps2_mean: float
     normalised_jerk: float
     foot_skate_cm_s_mean: float
@@ -115,7 +120,8 @@ class PhysicsSummary:
     external_torque_bw_m_mean: float | None = None
     external_torque_bw_m_max: float | None = None
 
-    _OPTIONAL = ("external_torque_bw_m_mean", "external_torque_bw_m_max")
+    _OPTIONAL = ("fall_direction", "fall_direction_deg", "fall_capture_point_outside_m", "fall_onset_s",
+                 "fall_support_at_onset", "external_torque_bw_m_mean", "external_torque_bw_m_max")
 
     @classmethod
     def from_dict(cls, figures: Mapping[str, Any]) -> "PhysicsSummary":
@@ -132,7 +138,8 @@ class PhysicsSummary:
         if self.completed:
             return "completed"
         if self.fell and self.time_to_fall_s is not None:
-            return f"fell at {self.time_to_fall_s:.1f} s"
+            way = f" {self.fall_direction}" if self.fall_direction else ""
+            return f"fell{way} at {self.time_to_fall_s:.1f} s"
         return self.stop_reason
 
 

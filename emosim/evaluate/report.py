@@ -42,7 +42,8 @@ __all__ = ["ReportConfig", "evaluate_arrays", "evaluate_reference", "report_arra
 
 #: The rows the markdown table puts first: can the humanoid do it, and how much help does it need?
 HEADLINE_KEYS: tuple[str, ...] = (
-    "balance.completed", "balance.stop_reason", "balance.time_to_fall_s", "balance.mpjpe_mm",
+    "balance.completed", "balance.stop_reason", "balance.time_to_fall_s", "balance.fall_direction",
+    "balance.fall_onset_s", "balance.mpjpe_mm",
     "balance.mpjpe_root_relative_mm", "reference.required_residual_bw_mean", "reference.required_residual_bw_max",
     "pd.completed", "pd.time_to_fall_s", "pd.mpjpe_mm", "assist.completed", "assist.mpjpe_root_relative_mm",
     "assist.external_force_bw_mean",
@@ -85,8 +86,14 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
     frames and keypoints), external_force_bw_mean / _max (assist's pelvis wrench and any push;
     0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s (the search's
     time included), and search_candidates, search_repairs, search_sim_s (TrackConfig.search:
-    candidate corrections simulated, failures got past, candidates' simulated seconds; 0 without).
+    candidate corrections simulated, failures got past, candidates' simulated seconds; 0 without),
+    then where it fell, why in a few figures (emosim.sim.fall; None each where it did not fall):
+    fall_direction (forward, backward, left, right of the body), fall_direction_deg,
+    fall_capture_point_outside_m, fall_onset_s (since when its capture point stayed over 10 cm
+    from the reference's) and fall_support_at_onset (the foot boxes down then).
     """
+    from emosim.sim.fall import fall_summary
+
     sim, ref = roll.keypoints_world_m, roll.keypoints_ref_world_m
     external = roll.external_force_bw()
     return {
@@ -107,6 +114,7 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
         "search_candidates": int(roll.search_candidates),
         "search_repairs": int(roll.search_repairs),
         "search_sim_s": float(roll.search_sim_s),
+        **fall_summary(roll),
     }
 
 

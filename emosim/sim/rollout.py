@@ -79,6 +79,8 @@ class Rollout:
         keypoints_ref_sim_time_m: (K, 26, 3) with a warped clock, the reference's keypoints at
             each frame's simulation time instead (held at the reference's end): the error
             against them (`error_sim_time_mm`) is reported beside the tracked-time error.
+        com_ref_world_m: (K, 3) the reference pose's centre of mass at the same frames (None in
+            rollouts saved before it was recorded).
     """
 
     mode: str
@@ -111,6 +113,7 @@ class Rollout:
     search_candidates: int = 0
     search_repairs: int = 0
     search_sim_s: float = 0.0
+    com_ref_world_m: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -178,7 +181,7 @@ class Rollout:
                    "tracking_window_s": float, "time_to_fall_s": float, **counts}
         kinds = {str: "str", float: "float", int: "int", bool: "bool"}
         names = [f.name for f in dataclasses.fields(cls)]
-        optional = ("sim_time_s", "keypoints_ref_sim_time_m")  # absent from older files; NaN: None
+        optional = ("sim_time_s", "keypoints_ref_sim_time_m", "com_ref_world_m")  # absent from older files; NaN: None
         fields = {n: kinds[scalars.get(n, float)] for n in names}
         values = read_npz(path, "rollout", fields, required=tuple(n for n in names if n not in optional and n not in counts))
         for n in optional:

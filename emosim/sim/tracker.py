@@ -65,14 +65,23 @@ def assist_model(spec=None, timeconst_s: float = 0.05, dampratio: float = 1.0):
 
 def reference_keypoints(model, qpos: np.ndarray) -> np.ndarray:
     """Keypoint site positions (T, 26, 3) of each reference pose (forward kinematics)."""
+    return _reference_kinematics(model, qpos)[0]
+
+
+def _reference_kinematics(model, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoint sites (T, 26, 3) and whole-body centre of mass (T, 3) of each reference pose."""
     sites = _ids(model, mujoco.mjtObj.mjOBJ_SITE, HUMANOID_KEYPOINT_SITES)
+    root = _ids(model, mujoco.mjtObj.mjOBJ_BODY, [HUMANOID_ROOT_BODY])[0]
     data = mujoco.MjData(model)
     out = np.empty((qpos.shape[0], NUM_JOINTS, 3))
+    com = np.empty((qpos.shape[0], 3))
     for t in range(qpos.shape[0]):
         data.qpos[:] = qpos[t]
         mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
         out[t] = data.site_xpos[sites]
-    return out
+        com[t] = data.subtree_com[root]
+    return out, com
 
 
 def model_and_spec(reference=None):
@@ -456,7 +465,7 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
     steps, fell, time_to_fall, reason = outcome
     K = len(record)
     keypoints = record.array("kp")
-    keypoints_ref = reference_keypoints(sim_model, qpos_ref[:K])
+    keypoints_ref, com_ref = _reference_kinematics(sim_model, qpos_ref[:K])
     if reason == "completed" and config.mode != "kinematic":
         lost = tracking_outcome(keypoints, keypoints_ref, fps, config.tracking_threshold_mm, config.tracking_window_s)
         if lost is not None:
@@ -485,6 +494,7 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         push_force_n=record.array("push"),
         foot_touch_n=record.array("touch"),
         com_world_m=record.array("com"),
+        com_ref_world_m=com_ref,
         foot_corners_world_m=record.array("corners"),
         body_weight_n=mass * float(np.linalg.norm(sim_model.opt.gravity)),
         fell=fell,
