@@ -37,7 +37,14 @@ class RetargetConfig:
         warm_fps: frame rate of the warm start and calibration (every k-th frame, then
             interpolated); 0 uses every frame.
         repair_threshold_m: after the warm start, frames whose worst keypoint misses by more
-            than this restart from their nearest good neighbour's pose (escapes local minima).
+            than this restart from their nearest good neighbour's pose (escapes local minima;
+            a restart that ends with a higher cost than the frame had is undone). 0.04 (0.06
+            before): on the Bandai gestures with an arm raised overhead, the shoulder's three
+            hinges pass near their singularity (abduction 90 degrees) and frames fell into the
+            other branch, a 115-157 degree jump between two frames with 12-14 cm misses at the
+            elbow (bye proud, respond normal); at 0.04 no hinge of those two moves more than
+            19 degrees a frame and no keypoint misses by more than 3.7 cm. 0.03 leaves bye
+            proud's jump at 61 degrees.
         offset_rounds: Gauss-Newton steps on the calibration offsets after the warm start,
             each followed by two more frame-by-frame iterations.
         w_keypoint: weight of keypoint position errors (per 1 cm, map weights inside).
@@ -83,7 +90,7 @@ class RetargetConfig:
     warm_iterations: int = 6
     offset_rounds: int = 3
     warm_fps: float = 30.0
-    repair_threshold_m: float = 0.06
+    repair_threshold_m: float = 0.04
     w_keypoint: float = 1.0
     w_smooth: float = 0.05
     w_posture: float = 0.01

@@ -548,10 +548,18 @@ class _Problem:
         good = np.flatnonzero(~bad)
         src = good[np.abs(np.flatnonzero(bad)[:, None] - good[None, :]).argmin(axis=1)]
         dst = np.flatnonzero(bad)
+        before = (self.root.clone(), self.R.clone(), self.q.clone())
+        _, cost_before = self.total_cost(*before, sequence=False, ground=False)
         self.q[dst] = self.q[src]
         self.R[dst] = self.R[src]
         self.root[dst] = self.root[src] + (self.tgt[dst, self.pelvis_col] - self.tgt[src, self.pelvis_col])
         self.frame_lm(iterations, ground=False)
+        # A restart that ends worse than the frame's own solution is undone.
+        _, cost_after = self.total_cost(self.root, self.R, self.q, sequence=False, ground=False)
+        worse = cost_after > cost_before
+        self.root = torch.where(worse[:, None], before[0], self.root)
+        self.R = torch.where(worse[:, None, None], before[1], self.R)
+        self.q = torch.where(worse[:, None], before[2], self.q)
         return len(dst)
 
     def offset_step(self):
