@@ -87,8 +87,8 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
     0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s (the search's
     time included), and search_candidates, search_repairs, search_sim_s (TrackConfig.search:
     candidate corrections simulated, failures got past, candidates' simulated seconds; 0 without),
-    then where it fell, why in a few figures (emosim.sim.fall; None each where it did not fall):
-    fall_direction (forward, backward, left, right of the body), fall_direction_deg,
+    then, for a rollout that fell, why (emosim.sim.fall; each None where it did not fall):
+    fall_direction (forward, backward, left or right of the body), fall_direction_deg,
     fall_capture_point_outside_m, fall_onset_s (since when its capture point stayed over 10 cm
     from the reference's) and fall_support_at_onset (the foot boxes down then).
     """
