@@ -8,6 +8,7 @@ import pytest
 
 from emosim.cli.main import main
 from emosim.render import video_info
+from emosim.sim.fall import FALL_KEYS
 
 
 _TRACK_KEYS = ("mode", "frames", "frames_simulated", "stop_reason", "fell", "completed", "mpjpe_mm",
@@ -25,6 +26,8 @@ def test_track_json_says_the_same_things_in_every_mode(short_reference_path, cap
     assert (out["external_force_bw_mean"] > 0) == (mode == "assist")
     assert out["qp_failures"] == 0 and out["realtime_factor"] > 0
     assert out["mpjpe_root_relative_mm"] < 40.0
+    # Why it fell, in every mode: present, and null for a stand that did not fall.
+    assert all(key in out and out[key] is None for key in FALL_KEYS)
 
 
 def test_track_search_flag_reports_what_it_searched_and_needs_balance(short_reference_path, capsys):
