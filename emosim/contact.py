@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics", "convex_hull",
-           "point_in_hull"]
+           "point_in_hull", "nearest_in_hull"]
 
 #: A humanoid foot-box corner within 5 mm of the floor touches it.
 CONTACT_TOL_M = 0.005
@@ -155,3 +155,25 @@ def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
     # Same side of every counter-clockwise edge.
     edge, to_point = np.roll(hull, -1, axis=0) - hull, point[:2] - hull
     return bool(np.all(edge[:, 0] * to_point[:, 1] - edge[:, 1] * to_point[:, 0] >= -1e-12))
+
+
+def nearest_in_hull(point: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(2,) the point of the convex hull of (N, 2) points nearest to a 2-D point: the point itself
+    inside; with one or two distinct points, the nearest of that point or segment."""
+    p = np.asarray(point, dtype=float)[:2]
+    if point_in_hull(p, points):
+        return p.copy()
+    hull = convex_hull(points)
+    n = len(hull)
+    if n == 1:
+        return hull[0].astype(float)
+    best, best_d = hull[0].astype(float), np.inf
+    for i in range(n if n >= 3 else 1):
+        a, b = hull[i], hull[(i + 1) % n]
+        ab = b - a
+        u = 0.0 if ab @ ab < 1e-18 else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
+        q = a + u * ab
+        d = float(np.sum((p - q) ** 2))
+        if d < best_d:
+            best, best_d = q, d
+    return best

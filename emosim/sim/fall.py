@@ -29,9 +29,9 @@ import dataclasses
 
 import numpy as np
 
-from emosim.contact import convex_hull, point_in_hull, touching
+from emosim.contact import nearest_in_hull, touching
 
-__all__ = ["DIVERGENCE_M", "FallAnalysis", "analyse_fall", "capture_points", "capture_point_margin_m", "fall_summary", "FALL_KEYS"]
+__all__ = ["DIVERGENCE_M", "FallAnalysis", "analyse_fall", "capture_points", "fall_summary", "FALL_KEYS"]
 
 _G = 9.81
 #: The body's capture point this far from the reference's (m) counts as gone its own way.
@@ -68,51 +68,12 @@ class FallAnalysis:
         }
 
 
-def _distance_outside(point: np.ndarray, points: np.ndarray) -> tuple[float, np.ndarray]:
-    """(d, q): the distance from `point` to the convex hull of `points` (N, 2), 0 inside, and the
-    hull's nearest point q (the point itself inside)."""
-    hull = convex_hull(points)
-    if len(hull) >= 3 and point_in_hull(point, points):
-        return 0.0, np.asarray(point, dtype=float)
-    n = len(hull)
-    best_d, best_q = np.inf, hull[0]
-    for i in range(n if n >= 3 else max(n - 1, 1)):
-        a, b = hull[i], hull[(i + 1) % n]
-        ab = b - a
-        s = 0.0 if not ab.any() else float(np.clip((point - a) @ ab / (ab @ ab), 0.0, 1.0))
-        q = a + s * ab
-        d = float(np.linalg.norm(point - q))
-        if d < best_d:
-            best_d, best_q = d, q
-    return best_d, best_q
-
-
 def capture_points(com_m: np.ndarray, fps: float) -> np.ndarray:
     """(K, 2) capture points of a centre-of-mass path (K, 3) at `fps` (see the module docstring)."""
     com = np.asarray(com_m, dtype=float)
     vel = np.gradient(com, 1.0 / fps, axis=0) if com.shape[0] >= 2 else np.zeros_like(com)
     omega = np.sqrt(_G / np.maximum(com[:, 2], 0.3))
     return com[:, :2] + vel[:, :2] / omega[:, None]
-
-
-def capture_point_margin_m(com_m: np.ndarray, fps: float, corners_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame: the capture point (K, 2) and its distance outside the support (K,): 0 inside,
-    NaN where no corner touches.
-
-    Args:
-        com_m: (K, 3) whole-body centre of mass, world.
-        fps: frame rate of the arrays.
-        corners_m: (K, B, C, 3) foot-box corners, world (Rollout.foot_corners_world_m).
-    """
-    xi = capture_points(com_m, fps)
-    K = xi.shape[0]
-    outside = np.full(K, np.nan)
-    pts = np.asarray(corners_m, dtype=float).reshape(K, -1, 3)
-    for k in range(K):
-        down = pts[k][touching(pts[k, :, 2])]
-        if down.shape[0]:
-            outside[k] = _distance_outside(xi[k], down[:, :2])[0]
-    return xi, outside
 
 
 def analyse_fall(com_m: np.ndarray, corners_m: np.ndarray, keypoints_m: np.ndarray, fps: float,
@@ -134,7 +95,7 @@ def analyse_fall(com_m: np.ndarray, corners_m: np.ndarray, keypoints_m: np.ndarr
         raise ValueError("analyse_fall: the rollout has no frames")
     end = K - 1 if fall_frame is None else int(min(max(fall_frame, 0), K - 1))
     corners = np.asarray(corners_m, dtype=float)
-    xi, outside = capture_point_margin_m(com[:end + 1], fps, corners[:end + 1])
+    xi = capture_points(com[:end + 1], fps)
     onset = None
     if com_ref_m is not None:
         xi_ref = capture_points(np.asarray(com_ref_m, dtype=float)[:end + 1], fps)
@@ -142,13 +103,15 @@ def analyse_fall(com_m: np.ndarray, corners_m: np.ndarray, keypoints_m: np.ndarr
         before = np.flatnonzero(close)
         onset = None if close[end] else (int(before[-1]) + 1 if before.size else 0)
     # Where it went: from the nearest support point to the capture point, at the last frame with a support.
-    supported = np.flatnonzero(np.isfinite(outside))
+    down_any = touching(corners[:end + 1, ..., 2]).reshape(end + 1, -1).any(axis=1)
+    supported = np.flatnonzero(down_any)
     at = int(supported[-1]) if supported.size else end
     pts = corners[at].reshape(-1, 3)
     down = pts[touching(pts[:, 2])]
-    dist, nearest = _distance_outside(xi[at], down[:, :2]) if down.shape[0] else (0.0, com[at, :2])
+    nearest = nearest_in_hull(xi[at], down[:, :2]) if down.shape[0] else xi[at]
     away = xi[at] - nearest
-    if not np.linalg.norm(away) > 1e-6:  # inside: the way the centre of mass moved over the last 0.2 s
+    dist = float(np.linalg.norm(away))
+    if not dist > 1e-6:  # inside: the way the centre of mass moved over the last 0.2 s
         away = com[at, :2] - com[max(0, at - int(round(0.2 * fps))), :2]
     forward = heading_vectors(np.asarray(keypoints_m, dtype=float)[[at]])[0]
     left = np.array([-forward[1], forward[0]])

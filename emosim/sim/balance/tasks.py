@@ -198,25 +198,15 @@ class ComTask:
 def clip_to_support(p: np.ndarray, points: np.ndarray, margin_m: float) -> np.ndarray:
     """(2,) the point p, or where it is outside the convex hull of `points` (N, 2), the nearest
     point of the hull moved `margin_m` toward the hull's centroid (at most to the centroid)."""
-    from emosim.contact import convex_hull, point_in_hull
+    from emosim.contact import convex_hull, nearest_in_hull, point_in_hull
 
     if point_in_hull(p, points):
         return np.array(p, dtype=float)
     hull = convex_hull(points)
-    centre = hull.mean(axis=0)
-    n = len(hull)
-    if n == 1:
-        return hull[0].astype(float)
-    segments = [(hull[i], hull[(i + 1) % n]) for i in range(n if n >= 3 else 1)]
-    best, best_d = None, np.inf
-    for a, b in segments:
-        ab = b - a
-        u = 0.0 if ab @ ab < 1e-18 else float(np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0))
-        q = a + u * ab
-        d = float(np.sum((p - q) ** 2))
-        if d < best_d:
-            best, best_d = q, d
-    inward = centre - best
+    best = nearest_in_hull(p, points)
+    if len(hull) == 1:
+        return best
+    inward = hull.mean(axis=0) - best
     dist = float(np.linalg.norm(inward))
     return best + inward * (min(margin_m, dist) / dist) if dist > 1e-12 else best
 
