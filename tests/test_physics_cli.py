@@ -35,7 +35,7 @@ def test_track_search_flag_reports_what_it_searched_and_needs_balance(short_refe
     out = json.loads(capsys.readouterr().out)
     assert out["completed"] is True and out["mode"] == "balance"
     # A still stand never fails nor trips a trigger: nothing to search.
-    assert (out["search_candidates"], out["search_repairs"], out["search_sim_s"]) == (0, 0, 0.0)
+    assert (out["search_candidates"], out["search_repairs"], out["search_sim_s"], out["search_settings"]) == (0, 0, 0.0, "")
     assert main(["track", str(short_reference_path), "--mode", "pd", "--search"]) == 2
     assert "--search" in capsys.readouterr().err
     assert main(["evaluate", str(short_reference_path), "--modes", "pd", "--search"]) == 2

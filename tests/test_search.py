@@ -47,6 +47,54 @@ def test_search_config_checks_its_values():
         TrackConfig(mode="balance", search={"samples": 3})
 
 
+def test_search_settings_are_balance_config_fields_with_values_it_takes():
+    assert SearchConfig(settings=({"w_com": 50.0},)).settings == ((("w_com", 50.0),),)
+    assert SearchConfig(settings=()).settings == ()
+    with pytest.raises(ConfigError, match=r"settings\[1\]: 'w_comm' is not a BalanceConfig field"):
+        SearchConfig(settings=((("w_com", 50.0),), (("w_comm", 50.0),)))
+    with pytest.raises(ConfigError, match=r"settings\[0\].*mu"):
+        SearchConfig(settings=((("mu", 3.0),),))
+    with pytest.raises(ConfigError, match=r"settings\[0\].*pairs"):
+        SearchConfig(settings=(5,))
+    with pytest.raises(ConfigError, match="accept_mm"):
+        SearchConfig(accept_mm=0.0)
+    with pytest.raises(ConfigError, match="accept_global_mm"):
+        SearchConfig(accept_global_mm=-1.0)
+
+
+def _waving(model, frames=121, amp=1.0, hz=1.5):
+    """A stand that swings both arms (shoulder flexion, +-amp rad at hz)."""
+    q = _standing(model, frames)
+    t = np.arange(frames) / 120.0
+    for name in ("right_shoulder_flexion", "left_shoulder_flexion"):
+        q[:, model.jnt_qposadr[model.joint(name).id]] += amp * np.sin(2 * np.pi * hz * t)
+    return q
+
+
+@pytest.mark.slow
+def test_a_pass_with_other_settings_runs_where_the_first_tracks_badly_and_is_a_rollout_of_its_own(motor, tmp_path):
+    from emosim.sim.balance import BalanceConfig
+
+    q = _waving(motor)
+    blurred = BalanceConfig(cutoff_hz=0.5)  # the arms' reference filtered flat: completes, far off it
+    search = SearchConfig(settings=((("cutoff_hz", 7.0),),), trigger_mm=None, trigger_com_m=None)
+    first = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", balance=blurred))
+    assert first.completed and first.error_mm(root_relative=True).mean() > search.accept_mm
+    kept = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", balance=blurred, search=search))
+    assert kept.completed and kept.search_settings == "cutoff_hz=7"
+    assert kept.error_mm(root_relative=True).mean() < 10.0
+    # The kept pass is the rollout of those settings from the start, frame for frame.
+    plain = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", balance=blurred.replace(cutoff_hz=7.0)))
+    np.testing.assert_array_equal(kept.qpos, plain.qpos)
+    np.testing.assert_array_equal(kept.keypoints_world_m, plain.keypoints_world_m)
+    assert Rollout.load(kept.save(tmp_path / "kept.npz")).search_settings == "cutoff_hz=7"
+    # With no accept bounds the first pass that completes is kept, however far off.
+    first_only = track_arrays(motor, q, 120.0, config=TrackConfig(
+        mode="balance", balance=blurred, search=dataclasses.replace(search, accept_mm=None, accept_global_mm=None)))
+    assert first_only.search_settings == "" and first_only.completed
+    np.testing.assert_array_equal(first_only.qpos, first.qpos)
+
+
 def test_the_search_refuses_a_warped_reference_clock(motor):
     from emosim.sim.balance import BalanceConfig
 
@@ -83,7 +131,8 @@ def test_the_search_is_seeded_and_counts_what_it_simulated(motor, tmp_path):
     # keeps it to a few candidates.
     q = _standing(motor, 121)
     weight = float(motor.body_subtreemass[0] * 9.81)
-    search = SearchConfig(samples=2, backtracks_s=(0.2,), lookahead_s=0.1, trigger_com_m=0.003, budget_s=1.0, seed=3)
+    search = SearchConfig(samples=2, backtracks_s=(0.2,), lookahead_s=0.1, trigger_com_m=0.003, budget_s=1.0, seed=3,
+                          settings=())  # one pass: the budget is per pass
     config = TrackConfig(mode="balance", search=search, push=Push((0.15 * weight, 0.0, 0.0), 0.2, 0.1))
     a = track_arrays(motor, q, 120.0, config=config)
     b = track_arrays(motor, q, 120.0, config=config)
@@ -151,7 +200,7 @@ def test_restarts_search_again_from_the_start_and_keep_a_real_rollout(motor):
     q = _standing(motor, 121)
     weight = float(motor.body_subtreemass[0] * 9.81)
     push = Push((3.0 * weight, 0.0, 0.0), 0.3, 0.2)
-    search = SearchConfig(samples=2, backtracks_s=(0.2,), lookahead_s=0.2)
+    search = SearchConfig(samples=2, backtracks_s=(0.2,), lookahead_s=0.2, settings=())
     once = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", push=push, search=search))
     twice = track_arrays(motor, q, 120.0, config=TrackConfig(mode="balance", push=push,
                                                              search=dataclasses.replace(search, restarts=1)))

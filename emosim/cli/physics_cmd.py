@@ -65,7 +65,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _balance_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search", action="store_true",
-                   help="balance only: at each failure rewind and search corrections of the controller's targets "
+                   help="balance only: at each failure rewind and search corrections of the controller's targets, "
+                        "and where that does not complete, try again with other controller settings "
                         "(emosim.sim.search; slower, offline)")
     balance_arg(p)
 

@@ -102,6 +102,7 @@ class PhysicsSummary:
     search_candidates: int = 0
     search_repairs: int = 0
     search_sim_s: float = 0.0
+    search_settings: str = ""
     fall_direction: str | None = None
     fall_direction_deg: float | None = None
     fall_capture_point_outside_m: float | None = None

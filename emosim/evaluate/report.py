@@ -85,8 +85,9 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
     time_to_fall_s (None if it did not fall), mpjpe_mm, mpjpe_root_relative_mm (means over
     frames and keypoints), external_force_bw_mean / _max (assist's pelvis wrench and any push;
     0 for pd and balance), qp_failures (balance), realtime_factor, wall_time_s (the search's
-    time included), and search_candidates, search_repairs, search_sim_s (TrackConfig.search:
-    candidate corrections simulated, failures got past, candidates' simulated seconds; 0 without),
+    time included), and search_candidates, search_repairs, search_sim_s, search_settings
+    (TrackConfig.search: candidate corrections simulated, failures got past, candidates' simulated
+    seconds, 0 without; the controller settings of the pass kept, "" for TrackConfig.balance),
     then, for a rollout that fell, why (emosim.sim.fall; each None where it did not fall):
     fall_direction (forward, backward, left or right of the body), fall_direction_deg,
     fall_capture_point_outside_m, fall_onset_s (since when its capture point stayed over 10 cm
@@ -114,6 +115,7 @@ def rollout_summary(roll: Rollout, reference_frames: int | None = None) -> dict[
         "search_candidates": int(roll.search_candidates),
         "search_repairs": int(roll.search_repairs),
         "search_sim_s": float(roll.search_sim_s),
+        "search_settings": str(roll.search_settings),
         **fall_summary(roll),
     }
 

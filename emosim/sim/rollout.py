@@ -113,6 +113,7 @@ class Rollout:
     search_candidates: int = 0
     search_repairs: int = 0
     search_sim_s: float = 0.0
+    search_settings: str = ""
     com_ref_world_m: np.ndarray | None = None
 
     @property
@@ -175,7 +176,8 @@ class Rollout:
     def load(cls, path: str | os.PathLike) -> "Rollout":
         """Read a rollout written by `save`."""
         path = Path(path)
-        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float}  # absent from older files: 0
+        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float,  # absent from older files: 0
+                  "search_settings": str}
         scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
                    "wall_time_s": float, "qp_failures": int, "qp_seconds": float, "fell": bool, "tracking_threshold_mm": float,
                    "tracking_window_s": float, "time_to_fall_s": float, **counts}

@@ -11,13 +11,20 @@ controller's targets over that stretch (a horizontal offset of the centre-of-mas
 of the swing foot's landing point, piecewise linear between knots `segment_s` apart), each
 simulated in full physics until `lookahead_s` after k. The candidate that gets there without
 failing and tracks best is kept, the rollout goes on from it with the controller alone, and the
-same happens at the next failure. If no candidate at any backtrack gets there, the rollout ends in
+same happens at the next failure. If no candidate at any backtrack gets there, the pass ends in
 the failure the controller alone had.
+
+A pass that does not complete, or completes further off the reference than `accept_mm` and
+`accept_global_mm`, is
+followed by another from the first frame with other settings of the controller
+(`settings`: by default a softer centre-of-mass task, then stiffer swing feet), each with its
+own candidates: of the Bandai walks the defaults lose, some need one and some the other.
+Rollout.search_settings names the settings of the pass kept.
 
 Nothing is added to the physics: the corrections only move targets the controller tracks with
 the humanoid's own torques, so the outcome and the errors are judged as for any rollout
 (`completed` by the same rule, errors against the unmodified reference). The search's cost is
-counted: Rollout.search_candidates, search_sim_s (simulated seconds of candidates), and its wall
+counted: Rollout.search_candidates, search_sim_s (simulated seconds of candidates, every pass), and its wall
 time is in the rollout's realtime factor. The same seed gives the same rollout.
 """
 
@@ -59,16 +66,28 @@ class SearchConfig:
             on the Bandai walks that still fell (seeds 0 and 1, ten rollouts): none more
             completes (right sad on seed 1 gets from 126 to 203 of 289 frames), at up to twice
             the time, so it is 1.
-        restarts: a rollout that does not end completed is searched again from the start with new
-            candidates, up to this many more times; the first completed pass is kept, else the
-            one that got furthest. Measured with 1 on the Bandai walks that still fell (seeds 0
+        restarts: a rollout that does not end completed (within `accept_mm`, `accept_global_mm`) is searched again
+            from the start with new candidates, up to this many more times; which pass is kept:
+            see accept_mm. Measured with 1 on the Bandai walks that still fell (seeds 0
             and 1, ten rollouts): none completes (back happy on seed 0 gets from 77 to 123 of
             215 frames, back proud on seed 1 from 103 to 139 of 391), so it is 0.
+        settings: other settings of the balance controller to try, in order, where the passes with
+            TrackConfig.balance itself (the first, and any `restarts`) do not end completed: each a
+            tuple of (BalanceConfig field, value) pairs applied on top of TrackConfig.balance, each
+            its own pass from the start with the search. Which pass is kept: see accept_mm;
+            Rollout.search_settings says which ("" for TrackConfig.balance).
+            A walk that completes on the first pass never runs them. Measured on the 28 Bandai walks
+            (seeds 0 and 1): see the README's "Physics" section.
+        accept_mm, accept_global_mm: the first pass that completes with a mean root-relative
+            error of at most accept_mm and a mean global error of at most accept_global_mm (mm;
+            the issue's bounds) is kept and ends the search; where none does, the completed pass
+            with the lowest tracking cost, else the one that got furthest. None: no bound of that
+            kind (both None: the first pass that completes).
         sigma_growth: the standard deviations grow by this fraction at each further backtrack.
         partial: where no candidate gets `lookahead_s` past a failure, keep the one that got
             furthest (if at least one knot past it) and search again from where it failed.
-        budget_s: at most this much simulated time (s) of candidates per rollout; then the
-            rollout ends at its next failure.
+        budget_s: at most this much simulated time (s) of candidates per pass (the first, each
+            restart, each of `settings`); then the pass ends at its next failure.
         seed: the random stream of the corrections.
     """
 
@@ -82,6 +101,9 @@ class SearchConfig:
     trigger_com_m: float | None = 0.15
     rounds: int = 1
     restarts: int = 0
+    settings: tuple[tuple[tuple[str, float], ...], ...] = ((("w_com", 100.0),), (("swing_kp", 400.0), ("swing_kd", 40.0)))
+    accept_mm: float | None = 40.0
+    accept_global_mm: float | None = 100.0
     sigma_growth: float = 0.0
     partial: bool = False
     budget_s: float = 360.0
@@ -94,6 +116,7 @@ class SearchConfig:
             raise ConfigError(f"SearchConfig.restarts {self.restarts!r}: expected an integer >= 0")
         if not (isinstance(self.rounds, int) and self.rounds >= 1):
             raise ConfigError(f"SearchConfig.rounds {self.rounds!r}: expected an integer >= 1")
+        object.__setattr__(self, "settings", _checked_settings(self.settings))
         backs = tuple(float(b) for b in self.backtracks_s)
         if not backs or not all(np.isfinite(b) and b > 0 for b in backs):
             raise ConfigError(f"SearchConfig.backtracks_s {self.backtracks_s!r}: expected one or more positive seconds")
@@ -101,9 +124,40 @@ class SearchConfig:
         check_range("segment_s", self.segment_s, gt=0)
         for name in ("lookahead_s", "com_sigma_m", "place_sigma_m", "budget_s", "sigma_growth"):
             check_range(name, getattr(self, name), ge=0)
-        for name in ("trigger_mm", "trigger_com_m"):  # None: off
+        for name in ("trigger_mm", "trigger_com_m", "accept_mm", "accept_global_mm"):  # None: off
             if getattr(self, name) is not None:
                 check_range(name, getattr(self, name), gt=0)
+
+
+def _checked_settings(settings) -> tuple[tuple[tuple[str, float], ...], ...]:
+    """SearchConfig.settings as a tuple of tuples of (field, value) pairs; a mapping may stand for a tuple
+    of pairs. Refuses a field BalanceConfig does not have, or a value it refuses, naming both."""
+    from emosim.sim.balance.config import BalanceConfig
+
+    if isinstance(settings, (dict, str)) or not hasattr(settings, "__iter__"):
+        raise ConfigError(f"SearchConfig.settings {settings!r}: expected a tuple of settings, each (field, value) pairs")
+    out = []
+    for i, item in enumerate(settings):
+        try:
+            pairs = tuple(item.items()) if isinstance(item, dict) else tuple(item)
+            pairs = tuple((str(k), v) for k, v in pairs)
+        except (TypeError, ValueError):
+            raise ConfigError(f"SearchConfig.settings[{i}] {item!r}: expected (BalanceConfig field, value) pairs") from None
+        fields = {f.name for f in dataclasses.fields(BalanceConfig)}
+        for k, _ in pairs:
+            if k not in fields:
+                raise ConfigError(f"SearchConfig.settings[{i}]: {k!r} is not a BalanceConfig field")
+        try:
+            BalanceConfig(**dict(pairs))
+        except ConfigError as err:
+            raise ConfigError(f"SearchConfig.settings[{i}]: {err}") from None
+        out.append(pairs)
+    return tuple(out)
+
+
+def settings_text(pairs) -> str:
+    """"KEY=VALUE,KEY=VALUE" for a tuple of (field, value) pairs ("" for none)."""
+    return ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in pairs)
 
 
 class _Checkpoint:
@@ -111,6 +165,7 @@ class _Checkpoint:
 
     def __init__(self, owner, frame: int):
         self.frame, self.steps = frame, owner.steps
+        self.reference = owner.physics.reference  # the pass's own (SearchConfig.settings may change it)
         self.data = copy.copy(owner.data)
         self.controller = owner.copy_controller(owner.controller)
         self.rows = {k: list(v) for k, v in owner.record.rows.items()}
@@ -118,6 +173,7 @@ class _Checkpoint:
 
     def restore(self, owner) -> None:
         mujoco.mj_copyData(owner.data, owner.model, self.data)
+        owner.physics.reference = self.reference
         owner.physics.controller = owner.copy_controller(self.controller)
         owner.steps, owner.k = self.steps, self.frame + 1
         for key, rows in self.rows.items():
@@ -149,6 +205,8 @@ class CorrectionSearch:
         self.candidates = 0
         self.repairs = 0
         self.candidate_steps = 0
+        self.pass_start_steps = 0  # candidate_steps when the current pass began (the budget is per pass)
+        self.settings = ""  # the kept pass's SearchConfig.settings entry, as text ("": TrackConfig.balance)
 
     def __getattr__(self, name):
         # The physics' own state and settings (data, model, dt, fps, reference, fall rule ...), read-only here.
@@ -262,7 +320,7 @@ class CorrectionSearch:
             sigma = np.array([sc.com_sigma_m] * 2 + [sc.place_sigma_m] * 2) * (1.0 + sc.sigma_growth * level)
             best: tuple[float, dict] | None = None
             for _ in range(sc.samples):
-                if self.candidate_steps >= budget:
+                if self.candidate_steps - self.pass_start_steps >= budget:
                     return fail
                 knots = {i: self.rng.normal(0.0, 1.0, 4) * sigma for i in range(first, last + 1)}
                 self.start_candidate(checkpoints[start], knots)
@@ -334,6 +392,16 @@ class CorrectionSearch:
             break
         return fail
 
+    def within_accept(self) -> bool:
+        """Whether the frames recorded so far are within SearchConfig.accept_mm (mean root-relative
+        keypoint error) and accept_global_mm (mean global error)."""
+        sc = self.search
+        kp = np.array(self.record.rows["kp"])
+        ref = self.kp_ref[:kp.shape[0]]
+        if sc.accept_mm is not None and per_frame_error_mm(kp, ref, True).mean() > sc.accept_mm:
+            return False
+        return sc.accept_global_mm is None or per_frame_error_mm(kp, ref).mean() <= sc.accept_global_mm
+
     def tracked(self) -> bool:
         """Whether the recorded rollout keeps every tracking window's root-relative error under the threshold."""
         cfg, kp = self.config, np.array(self.record.rows["kp"])
@@ -343,26 +411,37 @@ class CorrectionSearch:
     def run(self, record) -> tuple[int, bool, float | None, str]:
         """Steps to the end (or a final failure) with the search; steps done, fell, time to fall, stop reason (as _Physics.run).
 
-        With `restarts`, a pass that does not end completed is followed by another from the start
-        with new candidates; the first completed pass is kept, else the one that got furthest.
+        With `restarts` and `settings`, a pass that does not end completed within the accept bounds is
+        followed by another from the start with new candidates (and, for `settings`, another
+        controller); which pass is kept: SearchConfig.accept_mm.
         """
         T, fps, cfg = self.qpos_ref.shape[0], self.fps, self.config
         checkpoints = self.begin(record)
         first = checkpoints[0]
-        best = None  # (score, final state, failing frame)
-        for attempt in range(1 + self.search.restarts):
+        best = None  # (score, final state, failing frame, settings)
+        passes = [()] * (1 + self.search.restarts) + list(self.search.settings)
+        for attempt, settings in enumerate(passes):
             if attempt > 0:
                 first.restore(self)
-                checkpoints = {0: first}
+                if settings:  # another controller: its own reference (the plan), its own initial state
+                    self.physics.use_settings(cfg.balance.replace(**dict(settings)))
+                    self.physics.initial_state()
+                    for rows in self.record.rows.values():
+                        rows.clear()
+                    self.record(self.data, self.wrench())
+                checkpoints = {0: _Checkpoint(self, 0)}
+            self.pass_start_steps = self.candidate_steps
             fail = self.attempt(checkpoints)
             done = fail is None and self.k == T and self.tracked()
-            score = (done, self.k if fail is None else fail, -self.tracking_cost(0))
+            accepted = done and self.within_accept()
+            score = (done, accepted, self.k if fail is None else fail, -self.tracking_cost(0))
             if best is None or score > best[0]:
-                best = (score, _Checkpoint(self, self.k - 1), fail)
-            if done:
+                best = (score, _Checkpoint(self, self.k - 1), fail, settings)
+            if accepted:
                 break
         best[1].restore(self)
         fail = best[2]
+        self.settings = settings_text(best[3])
         self.check_tracking = False
         fell = fail is not None and self.failed(fail) == "fell"
         diverged = fail is not None and not fell

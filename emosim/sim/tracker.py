@@ -345,15 +345,18 @@ class _Balance(_Physics):
     """The inverse-dynamics balance controller on the motor-driven variant of the humanoid."""
 
     def __init__(self, model, qpos_ref, qvel_ref, fps, config, contacts=None):
+        super().__init__(model, qpos_ref, qvel_ref, fps, config)
+        self.contacts = contacts
+        self.use_settings(config.balance)
+
+    def use_settings(self, cfg) -> None:
+        """Prepare the reference and the controller for BalanceConfig `cfg` (the state is left as it is)."""
         from emosim.sim.balance import BalanceController, ControlReference
         from emosim.sim.balance.config import control_substeps
 
-        super().__init__(model, qpos_ref, qvel_ref, fps, config)
-        cfg = config.balance
-        substeps = control_substeps(cfg.control_hz, self.dt)
-        self.reference = ControlReference(model, qpos_ref, fps, contacts, cfg)
-        self.controller = BalanceController(model, self.reference, cfg)
-        self.substeps = substeps
+        self.substeps = control_substeps(cfg.control_hz, self.dt)
+        self.reference = ControlReference(self.model, self.qpos_ref, self.fps, self.contacts, cfg)
+        self.controller = BalanceController(self.model, self.reference, cfg)
 
     def initial_state(self) -> None:
         d = self.data
@@ -511,6 +514,7 @@ def _rollout(sim_model, qpos_ref: np.ndarray, fps: float, config: TrackConfig, r
         search_candidates=search.candidates if search is not None else 0,
         search_repairs=search.repairs if search is not None else 0,
         search_sim_s=search.candidate_steps * sim_model.opt.timestep if search is not None else 0.0,
+        search_settings=search.settings if search is not None else "",
     )
 
 
