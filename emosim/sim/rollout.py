@@ -176,8 +176,8 @@ class Rollout:
     def load(cls, path: str | os.PathLike) -> "Rollout":
         """Read a rollout written by `save`."""
         path = Path(path)
-        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float,  # absent from older files: 0
-                  "search_settings": str}
+        counts = {"search_candidates": int, "search_repairs": int, "search_sim_s": float,  # absent from older files:
+                  "search_settings": str}  # 0, or "" (the controller's own settings)
         scalars = {"mode": str, "stop_reason": str, "fps": float, "body_weight_n": float, "physics_steps": int,
                    "wall_time_s": float, "qp_failures": int, "qp_seconds": float, "fell": bool, "tracking_threshold_mm": float,
                    "tracking_window_s": float, "time_to_fall_s": float, **counts}

@@ -136,6 +136,7 @@ def _checked_settings(settings) -> tuple[tuple[tuple[str, float], ...], ...]:
 
     if isinstance(settings, (dict, str)) or not hasattr(settings, "__iter__"):
         raise ConfigError(f"SearchConfig.settings {settings!r}: expected a tuple of settings, each (field, value) pairs")
+    fields = {f.name for f in dataclasses.fields(BalanceConfig)}
     out = []
     for i, item in enumerate(settings):
         try:
@@ -143,7 +144,6 @@ def _checked_settings(settings) -> tuple[tuple[tuple[str, float], ...], ...]:
             pairs = tuple((str(k), v) for k, v in pairs)
         except (TypeError, ValueError):
             raise ConfigError(f"SearchConfig.settings[{i}] {item!r}: expected (BalanceConfig field, value) pairs") from None
-        fields = {f.name for f in dataclasses.fields(BalanceConfig)}
         for k, _ in pairs:
             if k not in fields:
                 raise ConfigError(f"SearchConfig.settings[{i}]: {k!r} is not a BalanceConfig field")
@@ -155,7 +155,7 @@ def _checked_settings(settings) -> tuple[tuple[tuple[str, float], ...], ...]:
     return tuple(out)
 
 
-def settings_text(pairs) -> str:
+def _settings_text(pairs) -> str:
     """"KEY=VALUE,KEY=VALUE" for a tuple of (field, value) pairs ("" for none)."""
     return ",".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in pairs)
 
@@ -290,11 +290,16 @@ class CorrectionSearch:
         """A candidate's cost (mm): mean root-relative plus half the mean global keypoint error of
         frames start.. recorded now, plus the centre of mass's horizontal distance from the
         reference's at the last of them (where the rollout goes on from)."""
-        kp = np.array(self.record.rows["kp"][start:])
-        ref = self.kp_ref[start:start + kp.shape[0]]
         ref_com = self.reference.com[self.reference.frame((self.k - 1) / self.fps)]
         com_mm = 1000.0 * float(np.linalg.norm(self.data.subtree_com[self.pelvis, :2] - ref_com[:2]))
-        return float(per_frame_error_mm(kp, ref, True).mean() + 0.5 * per_frame_error_mm(kp, ref).mean()) + com_mm
+        root_relative, world = self.mean_errors_mm(start)
+        return root_relative + 0.5 * world + com_mm
+
+    def mean_errors_mm(self, start: int = 0) -> tuple[float, float]:
+        """Mean root-relative and mean global keypoint error (mm) of frames start.. recorded now."""
+        kp = np.array(self.record.rows["kp"][start:])
+        ref = self.kp_ref[start:start + kp.shape[0]]
+        return float(per_frame_error_mm(kp, ref, True).mean()), float(per_frame_error_mm(kp, ref).mean())
 
     def repair(self, fail: int, checkpoints: dict) -> int | None:
         """Search corrections before failing frame `fail`.
@@ -396,11 +401,9 @@ class CorrectionSearch:
         """Whether the frames recorded so far are within SearchConfig.accept_mm (mean root-relative
         keypoint error) and accept_global_mm (mean global error)."""
         sc = self.search
-        kp = np.array(self.record.rows["kp"])
-        ref = self.kp_ref[:kp.shape[0]]
-        if sc.accept_mm is not None and per_frame_error_mm(kp, ref, True).mean() > sc.accept_mm:
-            return False
-        return sc.accept_global_mm is None or per_frame_error_mm(kp, ref).mean() <= sc.accept_global_mm
+        root_relative, world = self.mean_errors_mm()
+        return ((sc.accept_mm is None or root_relative <= sc.accept_mm)
+                and (sc.accept_global_mm is None or world <= sc.accept_global_mm))
 
     def tracked(self) -> bool:
         """Whether the recorded rollout keeps every tracking window's root-relative error under the threshold."""
@@ -426,10 +429,9 @@ class CorrectionSearch:
                 if settings:  # another controller: its own reference (the plan), its own initial state
                     self.physics.use_settings(cfg.balance.replace(**dict(settings)))
                     self.physics.initial_state()
-                    for rows in self.record.rows.values():
-                        rows.clear()
-                    self.record(self.data, self.wrench())
-                checkpoints = {0: _Checkpoint(self, 0)}
+                for rows in self.record.rows.values():
+                    rows.clear()
+                checkpoints = self.begin(self.record)
             self.pass_start_steps = self.candidate_steps
             fail = self.attempt(checkpoints)
             done = fail is None and self.k == T and self.tracked()
@@ -441,7 +443,7 @@ class CorrectionSearch:
                 break
         best[1].restore(self)
         fail = best[2]
-        self.settings = settings_text(best[3])
+        self.settings = _settings_text(best[3])
         self.check_tracking = False
         fell = fail is not None and self.failed(fail) == "fell"
         diverged = fail is not None and not fell
