@@ -77,8 +77,10 @@ class DemoConfig:
             10x cheaper a frame on a software renderer), "full" the model's whole look
             (emosim.render.RenderQuality).
         search: run the balance rollouts with the correction search (emosim.sim.search: at each
-            failure, rewind and try corrections of the controller's targets); slower where a
-            motion fails, the same elsewhere.
+            failure, rewind and try corrections of the controller's targets; the body stays on its own
+            actuators); slower where a motion fails, the same elsewhere. On by default: the controller
+            alone loses a walk or two of the 40 in some runs (which ones differs between machines, whose
+            trained networks differ in their float results); False runs it alone.
     """
 
     out_dir: Path = Path("renders/demo")
@@ -91,7 +93,7 @@ class DemoConfig:
     emotions: tuple[str, ...] = EMOTIONS
     preset_changes: tuple[tuple[str, Any], ...] = ()
     video_quality: Literal["fast", "full"] = "fast"
-    search: bool = False
+    search: bool = True
 
     def __post_init__(self) -> None:
         check_choices(self, {"video_quality": "demo video_quality"})
@@ -676,6 +678,11 @@ def _network_behaviours(data: DataStage) -> tuple[str, ...]:
     return tuple(b for b in BEHAVIOURS if len({c.emotion for c in data.train if c.behaviour == b}) >= 2)
 
 
+#: SearchConfig.budget_s of the demo's search: simulated seconds of candidates per pass (the anger walk
+#: of the trained PB, the one the controller alone loses on this project's machine, used 85 s in all).
+DEMO_SEARCH_BUDGET_S = 120.0
+
+
 def _physics_settings(config: DemoConfig):
     """(retarget.RetargetConfig, emosim.evaluate.ReportConfig) of the demo's physics."""
     from retarget import RetargetConfig
@@ -688,7 +695,8 @@ def _physics_settings(config: DemoConfig):
     # Whole rollouts (not stopped at a fall), so the videos show what happened.
     track = TrackConfig(stop_on_fall=False)
     if config.search:  # ReportConfig runs the search in its balance mode only
-        track = track.replace(mode="balance", search=SearchConfig())
+        # A third of the default budget: a walk no correction saves costs at most ~1 min per pass here.
+        track = track.replace(mode="balance", search=SearchConfig(budget_s=DEMO_SEARCH_BUDGET_S))
     report_config = ReportConfig(modes=("balance", "pd") if config.quick else ("balance", "pd", "assist"),
                                  self_collision=not config.quick, track=track)
     return rcfg, report_config
@@ -752,15 +760,18 @@ def physics_stage(config: DemoConfig, out: Path, data: DataStage, training: Trai
         plot_feature_bars(bars, out / "plausibility_walk.png", title="generated walks: plausibility per emotion")
     key_rows = tuple({"motion": r.name, "balance": r.balance.stop_reason,
                       "balance_mpjpe_mm": r.balance.mpjpe_mm,
-                      "balance_root_rel_mm": r.balance.mpjpe_root_relative_mm,
-                      "required_residual_bw": r.reference.required_residual_bw_mean,
-                      "pd": r.pd.stop_reason,
-                      "assist": r.assist.stop_reason if r.assist else None,
-                      "assist_force_bw": r.assist.external_force_bw_mean if r.assist else None,
-                      "ref_root_residual_bw": r.reference.root_residual_force_bw_mean,
-                      "ref_foot_skate_cm_s": r.reference.foot_skate_cm_s_mean,
-                      "ref_penetration_mm_max": r.reference.penetration_mm_max,
-                      "ref_joint_limit_frac": r.reference.joint_limit_violation_frac} for r in reports)
+                      "balance_root_rel_mm": r.balance.mpjpe_root_relative_mm}
+                     | ({"balance_search_candidates": r.balance.search_candidates,
+                         "balance_search_settings": r.balance.search_settings or "-"} if config.search else {})
+                     | {"required_residual_bw": r.reference.required_residual_bw_mean,
+                        "pd": r.pd.stop_reason,
+                        "assist": r.assist.stop_reason if r.assist else None,
+                        "assist_force_bw": r.assist.external_force_bw_mean if r.assist else None,
+                        "ref_root_residual_bw": r.reference.root_residual_force_bw_mean,
+                        "ref_foot_skate_cm_s": r.reference.foot_skate_cm_s_mean,
+                        "ref_penetration_mm_max": r.reference.penetration_mm_max,
+                        "ref_joint_limit_frac": r.reference.joint_limit_violation_frac}
+                     for r in reports)
     contact = None
     if "walk" in training.behaviours:  # issue 13: the contact path on / off beside each other, and a foot-trace plot
         from emosim.demo_contacts import contact_path

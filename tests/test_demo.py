@@ -53,6 +53,8 @@ def test_quick_demo_writes_every_referenced_file(quick_demo):
     assert stages == ["data", "training", "recognition", "generation", "physics", "videos"]
     assert all(t["wall_s"] >= 0 and t["cpu_s"] >= 0 for t in summary["stage_times"])
     assert all(f"<td>{s}</td>" in page for s in stages)
+    # The demo searches by default, and its physics table says how many candidates each motion took.
+    assert "<th>balance_search_candidates</th>" in page and "correction search" in page
     for name in summary["videos"]:
         info = video_info(quick_demo.parent / name)
         assert info["frames"] > 10 and info["width"] > 0

@@ -175,13 +175,23 @@ def test_the_search_gets_a_pushed_walk_past_the_fall_that_the_controller_alone_h
     assert pushed.size == 6 and searched.external_force_bw().max() == pytest.approx(600.0 / searched.body_weight_n)
 
 
+def test_the_demo_command_searches_unless_told_not_to():
+    from emosim.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["demo"]).search is True
+    assert parser.parse_args(["demo", "--no-search"]).search is False
+    assert parser.parse_args(["demo", "--search"]).search is True
+
+
 def test_the_demo_and_the_report_run_the_search_in_balance_only():
     from emosim.demo import DemoConfig, _physics_settings
     from emosim.evaluate import ReportConfig
 
-    _, plain = _physics_settings(DemoConfig(quick=True))
-    _, searched = _physics_settings(DemoConfig(quick=True, search=True))
+    _, plain = _physics_settings(DemoConfig(quick=True, search=False))
+    _, searched = _physics_settings(DemoConfig(quick=True))  # the demo searches unless told not to
     assert plain.track.search is None and isinstance(searched.track.search, SearchConfig)
+    assert searched.track.search.budget_s < SearchConfig().budget_s  # a bounded cost per walk
     assert repr(plain) != repr(searched)  # the physics cache tells them apart (MotionJob.key)
     # The report runs every mode with the search set: balance searches, pd (which cannot) runs plain.
     from emosim.evaluate import evaluate_arrays

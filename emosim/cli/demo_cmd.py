@@ -24,9 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video-quality", choices=("fast", "full"), default="fast",
                    help="fast (default): the bodies alone; full: also shadows, floor reflection and anti-aliasing "
                         "(about 10x the rendering time on a software renderer)")
-    p.add_argument("--search", action="store_true",
-                   help="balance rollouts with the correction search (rewind at each failure, try corrections of "
-                        "the controller's targets; slower where a motion fails)")
+    p.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
+                   help="balance rollouts with the correction search (default; rewind at each failure, try "
+                        "corrections of the controller's targets; slower where a motion fails); --no-search: "
+                        "the controller alone")
     p.set_defaults(func=_demo)
 
 
