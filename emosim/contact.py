@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["CONTACT_TOL_M", "keypoint_contacts", "drop_short_runs", "touching", "skate_mps", "corner_contact_metrics", "convex_hull",
-           "point_in_hull", "nearest_in_hull"]
+           "point_in_hull", "inside_hull", "nearest_in_hull", "nearest_on_hull"]
 
 #: A humanoid foot-box corner within 5 mm of the floor touches it.
 CONTACT_TOL_M = 0.005
@@ -149,7 +149,11 @@ def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
     """Is a 2-D point inside the convex hull of (N, 2) points (N >= 3)?"""
     if points.shape[0] < 3:
         return False
-    hull = convex_hull(points)
+    return inside_hull(point, convex_hull(points))
+
+
+def inside_hull(point: np.ndarray, hull: np.ndarray) -> bool:
+    """Is a 2-D point inside a counter-clockwise hull (convex_hull's; fewer than 3 vertices: never)?"""
     if len(hull) < 3:
         return False
     # Same side of every counter-clockwise edge.
@@ -160,10 +164,14 @@ def point_in_hull(point: np.ndarray, points: np.ndarray) -> bool:
 def nearest_in_hull(point: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(2,) the point of the convex hull of (N, 2) points nearest to a 2-D point: the point itself
     inside; with one or two distinct points, the nearest of that point or segment."""
+    return nearest_on_hull(point, convex_hull(points))
+
+
+def nearest_on_hull(point: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """nearest_in_hull for a hull already computed (convex_hull's, counter-clockwise)."""
     p = np.asarray(point, dtype=float)[:2]
-    if point_in_hull(p, points):
+    if inside_hull(p, hull):
         return p.copy()
-    hull = convex_hull(points)
     n = len(hull)
     if n == 1:
         return hull[0].astype(float)

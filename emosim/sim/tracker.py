@@ -354,6 +354,7 @@ class _Balance(_Physics):
         from emosim.sim.balance import BalanceController, ControlReference
         from emosim.sim.balance.config import control_substeps
 
+        self.balance = cfg  # the settings in use (a search pass may change them from config.balance)
         self.substeps = control_substeps(cfg.control_hz, self.dt)
         self.reference = ControlReference(self.model, self.qpos_ref, self.fps, self.contacts, cfg)
         self.controller = BalanceController(self.model, self.reference, cfg)
@@ -372,7 +373,7 @@ class _Balance(_Physics):
         return ctl.clock_at(steps * self.dt) if ctl.warped else None
 
     def max_clock_lag_s(self) -> float:
-        return self.config.balance.phase_max_lead_s
+        return self.balance.phase_max_lead_s
 
     def step(self, s: int) -> None:
         m, d = self.model, self.data

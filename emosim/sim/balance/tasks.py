@@ -198,12 +198,12 @@ class ComTask:
 def clip_to_support(p: np.ndarray, points: np.ndarray, margin_m: float) -> np.ndarray:
     """(2,) the point p, or where it is outside the convex hull of `points` (N, 2), the nearest
     point of the hull moved `margin_m` toward the hull's centroid (at most to the centroid)."""
-    from emosim.contact import convex_hull, nearest_in_hull, point_in_hull
+    from emosim.contact import convex_hull, inside_hull, nearest_on_hull
 
-    if point_in_hull(p, points):
+    hull = convex_hull(points)  # once: the inside test and the nearest point share it
+    if inside_hull(p, hull):
         return np.array(p, dtype=float)
-    hull = convex_hull(points)
-    best = nearest_in_hull(p, points)
+    best = nearest_on_hull(p, hull)
     if len(hull) == 1:
         return best
     inward = hull.mean(axis=0) - best
