@@ -173,7 +173,7 @@ def _html_table(rows: Sequence[dict[str, Any]]) -> str:
     keys = list(rows[0])
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
     body = "".join("<tr>" + "".join(f"<td>{_fmt(r.get(k))}</td>" for k in keys) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f'<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
 
 
 def _md_table(rows: Sequence[dict[str, Any]]) -> str:
@@ -191,6 +191,7 @@ _PAGE = """<!doctype html>
 <style>
 body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em; color: #222; }}
 table {{ border-collapse: collapse; font-size: 0.85em; margin: 1em 0; }}
+.wide {{ overflow-x: auto; }}
 th, td {{ border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }}
 th {{ background: #f3f3f3; }} img, video {{ max-width: 100%; }} figure {{ margin: 1em 0; }}
 figcaption {{ font-size: 0.85em; color: #555; }} .grid {{ display: flex; flex-wrap: wrap; gap: 1em; }}
